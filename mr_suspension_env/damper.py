@@ -1,0 +1,264 @@
+"""Damper models: force F(v, I), its analytic derivatives, and the exact force-to-current inverse.
+
+Every model here is *affine in the current*:
+
+    F(v, I) = A(v) + I B(v),      v = z_s' - z_u' [m/s],  I in [0, I_max] [A],  F [N]
+
+with A and B polynomials of degree <= 6 in v (eq. 3), so one compiled kernel (``damper_parts``)
+serves every model, the dynamics core and the controllers alike. F > 0 pushes the body down and
+the wheel up, i.e. opposes a positive deflection rate (eq. 1).
+
+* ``PolynomialMRDamper``: the paper's eq. (3) with the Table 2 coefficients. The polynomial was
+  fitted to peak forces at peak test velocities up to 0.6 m/s (Fig. 3) and misbehaves outside
+  that range (for I >= 2 A the slope dF/dv turns negative near |v| = 1 m/s, and the force grows
+  like v^5 beyond 1.5 m/s). By default A and B are therefore evaluated on |v| <= v_fit = 0.6 m/s
+  and continued linearly with their boundary slopes beyond, which keeps F and dF/dv continuous
+  (C1) at +-v_fit. ``extrapolation="polynomial"`` gives the raw polynomial everywhere, for
+  exact reproduction of the paper.
+  The fit is not dissipative in a thin sliver near v = 0: F(0, I) = b_0 I = 11.6 I N, so for
+  small negative v with I > 0 (about -0.0074 < v < 0 m/s at 3 A) the damper pushes in the
+  direction of motion and delivers power. It is a property of the published model, kept as is.
+* ``LinearDamper(c)``: a passive viscous damper F = c v (Fig. 6); the current has no effect.
+
+The current lag (``time_constant`` > 0) makes the applied current a state of the plant:
+dI/dt = (I_command - I) / time_constant. 0 (the default) is the paper: the command applies at once.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numba import njit
+from numpy.typing import ArrayLike, NDArray
+
+from .params import check_nonnegative, check_positive, check_real
+
+__all__ = [
+    "Damper",
+    "PolynomialMRDamper",
+    "LinearDamper",
+    "TABLE2_A",
+    "TABLE2_B",
+    "damper_parts",
+    "damper_force",
+    "N_COEFFS",
+]
+
+#: Table 2 of the paper: a_k [N s^k / m^k] and b_k [N s^k / (m^k A)], k = 0..6.
+TABLE2_A: tuple[float, ...] = (0.0, 989.1, 17.4, -316.3, 19.0, 98.1, 1.1)
+TABLE2_B: tuple[float, ...] = (11.6, 1228.5, -56.0, -970.5, 52.2, 254.3, -16.9)
+
+N_COEFFS = 7  # polynomial degree 6
+# Layout of the packed damper table passed to the compiled kernels:
+# [a_0..a_6, b_0..b_6, v_fit]  (v_fit = inf: the raw polynomial everywhere)
+_V_FIT = 2 * N_COEFFS
+TABLE_SIZE = 2 * N_COEFFS + 1
+
+
+@njit(cache=True)
+def _horner(coeffs_start: int, v: float, table: NDArray[np.float64]) -> tuple[float, float]:
+    """Value and derivative of sum_k table[start + k] v^k (k = 0..6) by Horner's rule."""
+    value = 0.0
+    slope = 0.0
+    for k in range(N_COEFFS - 1, -1, -1):
+        slope = slope * v + value
+        value = value * v + table[coeffs_start + k]
+    return value, slope
+
+
+@njit(cache=True)
+def damper_parts(v: float, table: NDArray[np.float64]) -> tuple[float, float, float, float]:
+    """A(v), B(v), dA/dv, dB/dv of F = A + I B: eq. (3), linear beyond +-v_fit.
+
+    (10) dF/dv = dA/dv + I dB/dv,   (11) dF/dI = B(v).
+    """
+    v_fit = table[_V_FIT]
+    edge = min(max(v, -v_fit), v_fit)
+    a_val, a_slope = _horner(0, edge, table)
+    b_val, b_slope = _horner(N_COEFFS, edge, table)
+    beyond = v - edge  # 0 inside the fitted range
+    return a_val + a_slope * beyond, b_val + b_slope * beyond, a_slope, b_slope
+
+
+@njit(cache=True, inline="always")
+def damper_force(v: float, current: float, table: NDArray[np.float64]) -> float:
+    """F(v, I) [N], eq. (3): the hot path of the dynamics core and of ``Damper.force``.
+
+    Inside the fitted range the polynomials are evaluated by Estrin's scheme (a shorter chain
+    of dependent operations than Horner's, which matters inside RK4); beyond +-v_fit the
+    linear extension of ``damper_parts`` applies.
+    """
+    v_fit = table[_V_FIT]
+    if v > v_fit or v < -v_fit:
+        a_val, b_val, _, _ = damper_parts(v, table)
+        return a_val + current * b_val
+    v2 = v * v
+    v4 = v2 * v2
+    a_val = ((table[0] + table[1] * v) + v2 * (table[2] + table[3] * v)
+             + v4 * ((table[4] + table[5] * v) + v2 * table[6]))
+    b_val = ((table[7] + table[8] * v) + v2 * (table[9] + table[10] * v)
+             + v4 * ((table[11] + table[12] * v) + v2 * table[13]))
+    return a_val + current * b_val
+
+
+@njit(cache=True)
+def _evaluate(v: NDArray[np.float64], current: NDArray[np.float64], table: NDArray[np.float64],
+              force: NDArray[np.float64], d_dv: NDArray[np.float64], d_di: NDArray[np.float64]) -> None:
+    for i in range(v.size):
+        _, b_val, a_slope, b_slope = damper_parts(v[i], table)
+        force[i] = damper_force(v[i], current[i], table)
+        d_dv[i] = a_slope + current[i] * b_slope
+        d_di[i] = b_val
+
+
+@njit(cache=True)
+def _invert(desired: NDArray[np.float64], v: NDArray[np.float64], table: NDArray[np.float64],
+            max_current: float, out: NDArray[np.float64]) -> None:
+    for i in range(v.size):
+        a_val, b_val, _, _ = damper_parts(v[i], table)
+        if b_val == 0.0:  # the current has no effect at this velocity
+            out[i] = 0.0
+        else:
+            out[i] = min(max((desired[i] - a_val) / b_val, 0.0), max_current)
+
+
+def _as_float_array(name: str, value: ArrayLike) -> NDArray[np.float64]:
+    array = np.asarray(value, dtype=np.float64)
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return array
+
+
+def _result(array: NDArray[np.float64]) -> NDArray[np.float64] | float:
+    return float(array) if array.ndim == 0 else array
+
+
+class Damper:
+    """Base of the current-affine damper models. Subclasses define ``table``, ``max_current``
+    and ``time_constant``; the methods below are shared by all of them."""
+
+    max_current: float
+    time_constant: float
+
+    @property
+    def table(self) -> NDArray[np.float64]:
+        """Packed coefficients [a_0..a_6, b_0..b_6, v_fit] for the compiled kernels."""
+        raise NotImplementedError
+
+    def _evaluate(self, v: ArrayLike, current: ArrayLike):
+        v_arr, i_arr = np.broadcast_arrays(_as_float_array("v", v), _as_float_array("current", current))
+        shape = v_arr.shape
+        flat_v = np.ascontiguousarray(v_arr).ravel()
+        flat_i = np.ascontiguousarray(i_arr).ravel()
+        force, d_dv, d_di = (np.empty(flat_v.size) for _ in range(3))
+        _evaluate(flat_v, flat_i, self.table, force, d_dv, d_di)
+        return force.reshape(shape), d_dv.reshape(shape), d_di.reshape(shape)
+
+    def force(self, v: ArrayLike, current: ArrayLike) -> NDArray[np.float64] | float:
+        """Damper force F(v, I) [N] for deflection rate v [m/s] and current I [A] (broadcast)."""
+        return _result(self._evaluate(v, current)[0])
+
+    def dforce_dv(self, v: ArrayLike, current: ArrayLike) -> NDArray[np.float64] | float:
+        """dF/dv [N s/m], eq. (10)."""
+        return _result(self._evaluate(v, current)[1])
+
+    def dforce_dcurrent(self, v: ArrayLike) -> NDArray[np.float64] | float:
+        """dF/dI [N/A], eq. (11); independent of I because F is affine in I."""
+        return _result(self._evaluate(v, 0.0)[2])
+
+    def current_for_force(self, desired_force: ArrayLike, v: ArrayLike) -> NDArray[np.float64] | float:
+        """The current [A] whose force at v is closest to ``desired_force`` [N].
+
+        Exact inverse of the affine map, I = (F - A(v)) / B(v), clipped to [0, max_current]:
+        because F is affine in I the clipped value gives the nearest feasible force. Where
+        B(v) = 0 (the current has no effect, e.g. a linear damper) it returns 0 A.
+        """
+        f_arr, v_arr = np.broadcast_arrays(_as_float_array("desired_force", desired_force),
+                                           _as_float_array("v", v))
+        shape = v_arr.shape
+        out = np.empty(v_arr.size)
+        _invert(np.ascontiguousarray(f_arr).ravel(), np.ascontiguousarray(v_arr).ravel(),
+                self.table, self.max_current, out)
+        return _result(out.reshape(shape))
+
+    def force_limits(self, v: ArrayLike) -> tuple[NDArray[np.float64] | float, NDArray[np.float64] | float]:
+        """(F at 0 A, F at max_current) [N] at deflection rate v: the feasible forces lie between."""
+        return self.force(v, 0.0), self.force(v, self.max_current)
+
+
+@dataclass(frozen=True)
+class PolynomialMRDamper(Damper):
+    """The paper's MR damper, eq. (3) with Table 2 coefficients.
+
+    Attributes
+    ----------
+    a, b : tuple of 7 floats
+        Coefficients a_k [N (s/m)^k] and b_k [N (s/m)^k / A] of eq. (3); default Table 2.
+    v_fit : float
+        Edge of the fitted velocity range [m/s] (0.6 m/s, the largest peak test velocity of
+        Fig. 3). Beyond +-v_fit the force continues linearly (C1) unless
+        ``extrapolation="polynomial"``.
+    extrapolation : "linear" or "polynomial"
+        "linear" (default, robust) or "polynomial" (the raw sixth-order fit everywhere).
+    max_current : float
+        Largest coil current [A] (3 A in the paper).
+    time_constant : float
+        First-order lag of the applied current [s]; 0 (the paper) applies commands at once,
+        10-15 ms is typical of automotive MR dampers.
+    """
+
+    a: tuple[float, ...] = TABLE2_A
+    b: tuple[float, ...] = TABLE2_B
+    v_fit: float = 0.6
+    extrapolation: Literal["linear", "polynomial"] = "linear"
+    max_current: float = 3.0
+    time_constant: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("a", "b"):
+            coeffs = tuple(check_real(f"{name}[{k}]", c) for k, c in enumerate(getattr(self, name)))
+            if len(coeffs) != N_COEFFS:
+                raise ValueError(f"{name} must have {N_COEFFS} coefficients (degree 6), got {len(coeffs)}")
+            object.__setattr__(self, name, coeffs)
+        object.__setattr__(self, "v_fit", check_positive("v_fit", self.v_fit))
+        if self.extrapolation not in ("linear", "polynomial"):
+            raise ValueError(f"extrapolation must be 'linear' or 'polynomial', got {self.extrapolation!r}")
+        object.__setattr__(self, "max_current", check_positive("max_current", self.max_current))
+        object.__setattr__(self, "time_constant", check_nonnegative("time_constant", self.time_constant))
+
+    @property
+    def table(self) -> NDArray[np.float64]:
+        v_fit = math.inf if self.extrapolation == "polynomial" else self.v_fit
+        return np.array(self.a + self.b + (v_fit,), dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class LinearDamper(Damper):
+    """A passive viscous damper F = c v (the paper's Fig. 6); the current is ignored.
+
+    Attributes
+    ----------
+    damping : float
+        c [N s/m], > 0.
+    max_current : float
+        Upper bound of the (ineffective) current [A], so the env's action space stays [0, 3] A.
+    """
+
+    damping: float = 1500.0
+    max_current: float = 3.0
+
+    time_constant = 0.0  # no coil: nothing lags
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "damping", check_positive("damping", self.damping))
+        object.__setattr__(self, "max_current", check_positive("max_current", self.max_current))
+
+    @property
+    def table(self) -> NDArray[np.float64]:
+        table = np.zeros(TABLE_SIZE)
+        table[1] = self.damping
+        table[_V_FIT] = math.inf
+        return table
