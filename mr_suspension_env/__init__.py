@@ -1,0 +1,57 @@
+"""Gymnasium environment of a semi-active quarter-car suspension with an MR damper.
+
+Importing the package registers ``MRQuarterCar-v0`` (single env, with a native vector env for
+``gym.make_vec``). The physics (``params``, ``damper``, ``dynamics``, ``roads``, ``metrics``) does
+not import gymnasium.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+
+from .damper import Damper, LinearDamper, PolynomialMRDamper
+from .params import QuarterCarParams
+from .roads import ISO8608, Bump, Chirp, FromSamples, Road, Sine, Step, make_road
+
+__version__ = "0.1.0"
+
+ENV_ID = "MRQuarterCar-v0"
+#: Registered episode length: 10 s at the default 5 ms control period.
+DEFAULT_MAX_EPISODE_STEPS = 2000
+
+__all__ = [
+    "ENV_ID", "DEFAULT_MAX_EPISODE_STEPS", "make", "MRQuarterCarEnv", "MRQuarterCarVectorEnv",
+    "QuarterCarParams", "Damper", "PolynomialMRDamper", "LinearDamper",
+    "Road", "Sine", "Chirp", "Bump", "Step", "ISO8608", "FromSamples", "make_road",
+]
+
+if ENV_ID not in gym.registry:
+    gym.register(
+        id=ENV_ID,
+        entry_point="mr_suspension_env.env:MRQuarterCarEnv",
+        vector_entry_point="mr_suspension_env.vector_env:MRQuarterCarVectorEnv",
+        max_episode_steps=DEFAULT_MAX_EPISODE_STEPS,
+    )
+
+
+def make(**kwargs: Any) -> gym.Env:
+    """``gym.make(ENV_ID, **kwargs)`` with ``max_episode_steps`` matched to ``duration`` and
+    ``control_dt`` (the registered TimeLimit assumes 10 s at 5 ms)."""
+    from .simulation import SuspensionTask
+
+    task_kwargs = {k: kwargs[k] for k in ("duration", "control_dt", "sim_dt") if k in kwargs}
+    steps = SuspensionTask(**task_kwargs).n_steps
+    kwargs.setdefault("max_episode_steps", steps)
+    return gym.make(ENV_ID, **kwargs)
+
+
+def __getattr__(name: str) -> Any:  # the envs import gymnasium spaces: load them on first use
+    if name == "MRQuarterCarEnv":
+        from .env import MRQuarterCarEnv
+        return MRQuarterCarEnv
+    if name == "MRQuarterCarVectorEnv":
+        from .vector_env import MRQuarterCarVectorEnv
+        return MRQuarterCarVectorEnv
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

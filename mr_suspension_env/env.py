@@ -1,0 +1,232 @@
+"""MRQuarterCarEnv: a quarter car with an MR damper whose coil current is the action."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from .damper import Damper, PolynomialMRDamper
+from .dynamics import COST_NAMES, SIGNAL_INDEX
+from .episode import EpisodeRecorder
+from .params import QuarterCarParams
+from .render import render_frame
+from .roads import Road, make_road
+from .simulation import DEFAULT_OBSERVATION, Simulation, SuspensionTask, check_command
+
+__all__ = ["MRQuarterCarEnv", "observation_space_for", "INFO_SIGNALS"]
+
+#: Signals copied into every step's info (SI units; see dynamics.SIGNAL_NAMES).
+INFO_SIGNALS: tuple[str, ...] = ("body_acc", "deflection", "tire_force", "current", "road_height")
+_INFO_INDEX = [SIGNAL_INDEX[name] for name in INFO_SIGNALS]
+#: Reward of the step on which the state became non-finite (finite, so learners ingest no NaN).
+NON_FINITE_REWARD = -1.0e6
+REWARD_TERM_KEYS: tuple[str, ...] = tuple(f"reward_{name}" for name in COST_NAMES)
+
+
+def observation_space_for(task: SuspensionTask) -> spaces.Box:
+    """float32 Box of the task's observation: the current in [0, max_current] A, the rest unbounded."""
+    low = np.full(len(task.observation), -np.inf, dtype=np.float32)
+    high = np.full(len(task.observation), np.inf, dtype=np.float32)
+    for k, name in enumerate(task.observation):
+        if name == "current":
+            low[k], high[k] = 0.0, task.max_current
+    return spaces.Box(low, high, dtype=np.float32)
+
+
+class MRQuarterCarEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
+    """A quarter-car suspension with a magneto-rheological damper, driven over a road.
+
+    ## Description
+
+    The two-mass quarter car of eqs. (1)-(2) of the paper (body m_s on spring k_s and MR damper,
+    wheel m_u on tire k_t), with the MR damper force of eq. (3) (a sixth-order polynomial in the
+    deflection rate, affine in the coil current). The agent chooses the damper current; the road
+    (ISO 8608 class C at 20 m/s by default, a new realisation every episode) excites the car.
+    The equations are integrated with fixed-step RK4 at ``sim_dt`` (1 ms) inside a control period
+    ``control_dt`` (5 ms) over which the current is held. Coordinates are from static equilibrium.
+
+    ## Action Space
+
+    ``Box(0, I_max, (1,), float32)``: the commanded coil current [A], I_max = 3 A. Values outside
+    are clipped to the box and counted (``info["action_clipped"]``, ``info["clipped_actions"]``);
+    NaN, inf or an action of another shape raise ``ValueError``. With a damper ``time_constant``
+    the applied current follows the command with a first-order lag.
+
+    ## Observation Space
+
+    A float32 vector of named signals, in the order of ``env.unwrapped.observation_names``.
+    Default: ``deflection`` z_s - z_u [m], ``deflection_rate`` z_s' - z_u' [m/s], ``body_vel``
+    z_s' [m/s], ``body_acc`` z_s'' [m/s^2], ``wheel_vel`` z_u' [m/s], ``current`` applied [A].
+    The ``observation`` argument picks any of: body_pos, body_vel, wheel_pos, wheel_vel,
+    current, deflection, deflection_rate, body_acc, wheel_acc, tire_force (dynamic tire load [N],
+    + = more compression), road_height, road_velocity, damper_force [N], tire_deflection
+    z_u - z_r [m]. Bounds: the current in [0, I_max]; all others unbounded.
+
+    ## Rewards
+
+    Minus a weighted sum of cost terms, each averaged over the physics steps of the control
+    period: ``comfort`` (z_s'')^2 [m^2/s^4]; ``road_holding`` (tire_force / static load)^2;
+    ``working_space`` (deflection / stroke)^2; ``effort`` (current / I_max)^2. Weights
+    (``reward_weights``) default to comfort 1, road_holding 10, working_space 1, effort 0.1.
+    ``info["reward_<term>"]`` holds each weighted term with its sign; they add up to the reward
+    exactly.
+
+    ## Starting State
+
+    At rest in static equilibrium on the road's starting height (z_s = z_u = z_r(0), velocities
+    0), current 0 A. Randomness enters only through the road, drawn from ``self.np_random``.
+
+    ## Episode End
+
+    Truncation after ``duration`` seconds (10 s: 2000 steps at 5 ms). Termination only if the
+    state becomes non-finite (``info["non_finite_state"]``); non-finite observation entries
+    are then returned as 0 and the reward is ``NON_FINITE_REWARD`` (-1e6).
+
+    ## Arguments
+
+    All keyword-only; unknown names raise ``TypeError``, invalid values ``ValueError``.
+
+    - ``params``: ``QuarterCarParams`` (Table 1; tire damping, stroke, bump stops, lift-off).
+    - ``damper``: a ``Damper`` (``PolynomialMRDamper()`` by default; ``LinearDamper(c)``).
+    - ``road``: a ``Road`` or a name such as ``"iso-C"`` or ``"iso-D-72"`` (72 km/h).
+    - ``sim_dt`` [s], ``control_dt`` [s] (a whole multiple of sim_dt), ``duration`` [s].
+    - ``observation``: a sequence of signal names.
+    - ``reward_weights``: a mapping of cost term to weight (missing terms take the defaults).
+    - ``render_mode``: ``None`` or ``"rgb_array"`` (a drawing of the car on the road).
+
+    When ``duration`` or ``control_dt`` change the number of steps, pass the matching
+    ``max_episode_steps`` to ``gym.make`` (or use ``mr_suspension_env.make``), because the
+    registered TimeLimit is 2000 steps.
+
+    Every step's info: ``body_acc`` [m/s^2], ``deflection`` [m], ``tire_force`` [N] (dynamic),
+    ``current`` [A] (applied), ``road_height`` [m], the ``reward_<term>`` values, ``time`` [s],
+    ``action_clipped``, ``clipped_actions``; the final step adds ``episode_metrics``.
+
+    ## Version History
+
+    - v0: initial release.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+
+    def __init__(self, *, params: QuarterCarParams | None = None, damper: Damper | None = None,
+                 road: Road | str | None = None, sim_dt: float = 0.001, control_dt: float = 0.005,
+                 duration: float = 10.0, observation: Sequence[str] = DEFAULT_OBSERVATION,
+                 reward_weights: Mapping[str, float] | None = None,
+                 render_mode: str | None = None) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, "
+                             f"got {render_mode!r}")
+        if road is not None and not isinstance(road, (Road, str)):
+            raise TypeError(f"road must be a Road or a road name, got {road!r}")
+        self.task = SuspensionTask(
+            params=QuarterCarParams() if params is None else params,
+            damper=PolynomialMRDamper() if damper is None else damper,
+            road=make_road("iso-C") if road is None else road,
+            sim_dt=sim_dt, control_dt=control_dt, duration=duration,
+            observation=observation, reward_weights=reward_weights)
+        self.render_mode = render_mode
+        self.action_space = spaces.Box(0.0, self.task.max_current, (1,), np.float32)
+        self.observation_space = observation_space_for(self.task)
+        self._sim = Simulation(self.task, 1)
+        self._recorder = EpisodeRecorder(self.task, 1)
+        self._obs_index = self.task.observation_index
+        self._weights = self.task.weights
+        self._clipped = 0
+        self._needs_reset = True
+
+    # Public description, for controllers and tools (read-only).
+    @property
+    def observation_names(self) -> tuple[str, ...]:
+        """Names of the observation entries, in order."""
+        return self.task.observation
+
+    @property
+    def params(self) -> QuarterCarParams:
+        """The plant's parameters (nominal model for controllers)."""
+        return self.task.params
+
+    @property
+    def damper(self) -> Damper:
+        """The damper model."""
+        return self.task.damper
+
+    @property
+    def control_dt(self) -> float:
+        """Control period [s]."""
+        return self.task.control_dt
+
+    @property
+    def sim_dt(self) -> float:
+        """Physics step [s]."""
+        return self.task.sim_dt
+
+    @property
+    def max_steps(self) -> int:
+        """Steps per episode (duration / control_dt)."""
+        return self.task.n_steps
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        """Start an episode on a new road realisation. ``options={"road": Road or name}`` drives
+        this episode on another road profile; other option keys raise ``ValueError``."""
+        super().reset(seed=seed)
+        road = None
+        if options:
+            unknown = sorted(set(options) - {"road"})
+            if unknown:
+                raise ValueError(f"unknown reset option(s) {unknown}; known: ['road']")
+            road = make_road(options["road"])
+        self._sim.reset_car(0, self.np_random, road)
+        self._recorder.start(0)
+        self._clipped = 0
+        self._needs_reset = False
+        signals = self._sim.signals[0]
+        info = {name: float(signals[k]) for name, k in zip(INFO_SIGNALS, _INFO_INDEX)}
+        info["time"] = 0.0
+        return signals[self._obs_index].astype(np.float32), info
+
+    def step(self, action: NDArray[np.float32]) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        if self._needs_reset:
+            raise RuntimeError("the episode is over (or never started): call reset() first")
+        sim = self._sim
+        command, clipped = check_command(action, self.task.max_current)
+        self._clipped += clipped
+        sim.command[0] = command
+        sim.advance()
+        signals = sim.signals[0]
+        self._recorder.record(signals, sim.step_index)
+        r_comfort, r_road, r_space, r_effort = (-(sim.costs[0] * self._weights)).tolist()
+        reward = r_comfort + r_road + r_space + r_effort
+        body_acc, deflection, tire_force, current, road_height = signals[_INFO_INDEX].tolist()
+        steps = int(sim.step_index[0])
+        info: dict[str, Any] = {
+            "body_acc": body_acc, "deflection": deflection, "tire_force": tire_force,
+            "current": current, "road_height": road_height,
+            "reward_comfort": r_comfort, "reward_road_holding": r_road,
+            "reward_working_space": r_space, "reward_effort": r_effort,
+            "time": steps * self.task.control_dt, "action_clipped": clipped,
+            "clipped_actions": self._clipped,
+        }
+        observation = signals[self._obs_index].astype(np.float32)
+        terminated = not sim.finite[0]
+        truncated = steps >= self.task.n_steps
+        if terminated:
+            info["non_finite_state"] = True
+            observation = np.nan_to_num(observation, nan=0.0, posinf=0.0, neginf=0.0)
+            reward = NON_FINITE_REWARD
+        if terminated or truncated:
+            self._needs_reset = True
+            info["episode_metrics"] = self._recorder.metrics(0, steps)
+        return observation, float(reward), terminated, truncated, info
+
+    def render(self) -> NDArray[np.uint8] | None:
+        if self.render_mode != "rgb_array":
+            return None
+        signals = self._sim.signals[0]
+        return render_frame(signals, self.task.params.stroke)

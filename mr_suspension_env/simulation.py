@@ -1,0 +1,263 @@
+"""The task description and the batched simulation that both environments are thin shells on.
+
+``SuspensionTask`` validates every argument once and derives what the hot path needs (the
+compiled model, substeps per control period, observation indices, reward weights).
+``Simulation`` holds the run-time arrays of n cars and advances them with the one dynamics core;
+the single env is ``Simulation(task, 1)``, the vector env ``Simulation(task, N)``.
+No gymnasium import here: the physics and the task are testable without it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from types import MappingProxyType
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .damper import Damper, PolynomialMRDamper
+from .dynamics import (COST_NAMES, N_COSTS, N_SIGNALS, SIGNAL_INDEX, SIGNAL_NAMES, QuarterCarModel,
+                       physics_substeps)
+from .params import QuarterCarParams, check_nonnegative, check_positive
+from .roads import ISO8608, Road, make_road
+
+__all__ = [
+    "DEFAULT_OBSERVATION",
+    "DEFAULT_REWARD_WEIGHTS",
+    "OBSERVABLE_SIGNALS",
+    "SuspensionTask",
+    "Simulation",
+]
+
+#: Signals an observation may contain (any subset, any order), all SI: see dynamics.SIGNAL_NAMES.
+OBSERVABLE_SIGNALS: tuple[str, ...] = SIGNAL_NAMES
+
+#: The default observation: what a semi-active controller can measure on a car.
+DEFAULT_OBSERVATION: tuple[str, ...] = (
+    "deflection", "deflection_rate", "body_vel", "body_acc", "wheel_vel", "current")
+
+#: Default weights of the cost terms (reward = -sum of weight * term). Chosen so that comfort
+#: dominates and the other terms are of order 0.1-1 of it on an ISO class C road at 20 m/s.
+DEFAULT_REWARD_WEIGHTS: Mapping[str, float] = MappingProxyType(
+    {"comfort": 1.0, "road_holding": 10.0, "working_space": 1.0, "effort": 0.1})
+
+
+def _default_road() -> Road:
+    return ISO8608("C", speed=20.0)
+
+
+@dataclass(frozen=True)
+class SuspensionTask:
+    """Everything that defines an episode, validated; derived values for the hot path.
+
+    Attributes
+    ----------
+    params : QuarterCarParams
+        Plant parameters (Table 1 by default).
+    damper : Damper
+        Damper model (the paper's polynomial MR damper by default).
+    road : Road or str, or a sequence of them
+        Road profile, or one per car for a batch (see ``roads.make_road`` for strings).
+    sim_dt : float
+        Physics (RK4) step [s].
+    control_dt : float
+        Control period [s], a whole multiple of ``sim_dt``; the action is held over it.
+    duration : float
+        Episode length [s], a whole multiple of ``control_dt``.
+    observation : sequence of str
+        Names of the observed signals (``OBSERVABLE_SIGNALS``).
+    reward_weights : mapping
+        Weights of the cost terms ``COST_NAMES``; missing names take the defaults.
+    """
+
+    params: QuarterCarParams = field(default_factory=QuarterCarParams)
+    damper: Damper = field(default_factory=PolynomialMRDamper)
+    road: Road | str | Sequence[Road | str] = field(default_factory=_default_road)
+    sim_dt: float = 0.001
+    control_dt: float = 0.005
+    duration: float = 10.0
+    observation: Sequence[str] = DEFAULT_OBSERVATION
+    reward_weights: Mapping[str, float] | None = None
+
+    model: QuarterCarModel = field(init=False, repr=False, compare=False)
+    n_sub: int = field(init=False, repr=False, compare=False)
+    n_steps: int = field(init=False, repr=False, compare=False)
+    observation_index: NDArray[np.intp] = field(init=False, repr=False, compare=False)
+    weights: NDArray[np.float64] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "model", QuarterCarModel(self.params, self.damper))  # type-checks both
+        sim_dt = check_positive("sim_dt", self.sim_dt)
+        control_dt = check_positive("control_dt", self.control_dt)
+        duration = check_positive("duration", self.duration)
+        set_(self, "sim_dt", sim_dt)
+        set_(self, "control_dt", control_dt)
+        set_(self, "duration", duration)
+        set_(self, "n_sub", physics_substeps(control_dt, sim_dt))
+        steps = duration / control_dt
+        if abs(steps - round(steps)) > 1e-9 * max(1.0, steps) or round(steps) < 1:
+            raise ValueError(f"duration ({duration!r} s) must be a whole multiple of control_dt "
+                             f"({control_dt!r} s); their ratio is {steps!r}")
+        set_(self, "n_steps", int(round(steps)))
+        if isinstance(self.road, (Road, str)):
+            set_(self, "road", make_road(self.road))
+        elif isinstance(self.road, Sequence):
+            set_(self, "road", tuple(make_road(r) for r in self.road))
+        else:
+            raise TypeError(f"road must be a Road, a road name or a sequence of them, got {self.road!r}")
+        set_(self, "observation", self._check_observation(self.observation))
+        set_(self, "observation_index", np.array([SIGNAL_INDEX[s] for s in self.observation], dtype=np.intp))
+        set_(self, "reward_weights", self._check_weights(self.reward_weights))
+        set_(self, "weights", np.array([self.reward_weights[k] for k in COST_NAMES]))
+
+    @staticmethod
+    def _check_observation(observation: Sequence[str]) -> tuple[str, ...]:
+        if isinstance(observation, str) or not isinstance(observation, Sequence):
+            raise TypeError(f"observation must be a sequence of signal names, got {observation!r}")
+        names = tuple(observation)
+        if not names:
+            raise ValueError("observation must name at least one signal")
+        unknown = [s for s in names if s not in SIGNAL_INDEX]
+        if unknown:
+            raise ValueError(f"unknown observation signal(s) {unknown}; choose from {list(OBSERVABLE_SIGNALS)}")
+        if len(set(names)) != len(names):
+            raise ValueError(f"observation names a signal twice: {list(names)}")
+        return names
+
+    @staticmethod
+    def _check_weights(weights: Mapping[str, float] | None) -> Mapping[str, float]:
+        merged = dict(DEFAULT_REWARD_WEIGHTS)
+        if weights is not None:
+            if not isinstance(weights, Mapping):
+                raise TypeError(f"reward_weights must be a mapping of term -> weight, got {weights!r}")
+            unknown = sorted(set(weights) - set(COST_NAMES))
+            if unknown:
+                raise ValueError(f"unknown reward term(s) {unknown}; the terms are {list(COST_NAMES)}")
+            for name, value in weights.items():
+                merged[name] = check_nonnegative(f"reward_weights[{name!r}]", value)
+        return MappingProxyType(merged)
+
+    @property
+    def n_samples(self) -> int:
+        """Road samples per episode on the half-step grid t = j sim_dt / 2."""
+        return 2 * self.n_sub * self.n_steps + 1
+
+    @property
+    def max_current(self) -> float:
+        """Upper bound of the action [A]."""
+        return self.damper.max_current
+
+    def road_for(self, car: int) -> Road:
+        """The road profile of car ``car`` (the same for all unless a sequence was given)."""
+        return self.road[car] if isinstance(self.road, tuple) else self.road  # type: ignore[return-value]
+
+    def check_road_count(self, n: int) -> None:
+        """Raise unless a per-car road sequence has exactly n entries."""
+        if isinstance(self.road, tuple) and len(self.road) != n:
+            raise ValueError(f"road has {len(self.road)} entries but there are {n} cars")
+
+
+class Simulation:
+    """Run-time arrays of n cars on one task, advanced one control period at a time.
+
+    Attributes (read them, do not write them)
+    ----------
+    state : (n, 5) float64, columns dynamics.STATE_NAMES
+    signals : (n, N_SIGNALS) float64, the signals at the current time (dynamics.SIGNAL_NAMES)
+    costs : (n, N_COSTS) float64, the unweighted cost terms of the last period
+    finite : (n,) bool, whether each state is finite
+    step_index : (n,) int64, control periods done in the current episode
+    """
+
+    def __init__(self, task: SuspensionTask, n: int) -> None:
+        if not isinstance(task, SuspensionTask):
+            raise TypeError(f"task must be a SuspensionTask, got {type(task).__name__}")
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"the number of cars must be a positive int, got {n!r}")
+        task.check_road_count(int(n))
+        self.task = task
+        self.n = int(n)
+        self.state = task.model.initial_state(self.n)
+        self.command = np.zeros(self.n)
+        self.road_height = np.zeros((task.n_samples, self.n))
+        self.road_velocity = np.zeros((task.n_samples, self.n))
+        self.step_index = np.zeros(self.n, dtype=np.int64)
+        self.signals = np.zeros((self.n, N_SIGNALS))
+        self.costs = np.zeros((self.n, N_COSTS))
+        self.finite = np.ones(self.n, dtype=np.bool_)
+        self._all = np.ones(self.n, dtype=np.bool_)
+
+    def reset_car(self, car: int, rng: np.random.Generator, road: Road | None = None) -> None:
+        """Start car ``car`` at rest on a fresh realisation of its road drawn from ``rng``."""
+        task = self.task
+        profile = task.road_for(car) if road is None else road
+        realisation = profile.realise(rng, task.duration)
+        height, velocity = realisation.sample(0.0, 0.5 * task.sim_dt, task.n_samples)
+        self.road_height[:, car] = height
+        self.road_velocity[:, car] = velocity
+        self.state[car] = task.model.initial_state(1, height[0])[0]
+        self.command[car] = 0.0
+        self.step_index[car] = 0
+        self.costs[car] = 0.0
+        self.finite[car] = True
+        row = task.model.signals(self.state[car], height[0], velocity[0])
+        for k, name in enumerate(SIGNAL_NAMES):
+            self.signals[car, k] = row[name]
+
+    def advance(self, active: NDArray[np.bool_] | None = None) -> None:
+        """One control period for every car (or those with ``active`` True), with
+        ``self.command`` held (set it first). Raises if a car's episode is already over."""
+        mask = self._all if active is None else active
+        n_steps = self.task.n_steps
+        over = (self.step_index[0] >= n_steps and mask[0]) if self.n == 1 else \
+            np.any((self.step_index >= n_steps) & mask)
+        if over:  # the road samples end with the episode: never read past them
+            raise RuntimeError("a car's episode is over: reset it before advancing")
+        self.task.model.advance(self.state, self.command, mask, self.road_height, self.road_velocity,
+                                self.step_index, self.task.n_sub, self.task.sim_dt,
+                                self.signals, self.costs, self.finite)
+
+    @property
+    def time(self) -> NDArray[np.float64]:
+        """Simulated time of each car in its episode [s]."""
+        return self.step_index * self.task.control_dt
+
+
+def check_commands(action: object, n: int, max_current: float) -> tuple[NDArray[np.float64], int]:
+    """Validate a batch of actions of shape (n, 1): float64 commands (n,) clipped to
+    [0, max_current] and how many were clipped. NaN/inf or a wrong shape raise ValueError."""
+    try:
+        array = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"action must be numeric, got {action!r}") from error
+    if array.shape != (n, 1):
+        raise ValueError(f"action must have shape {(n, 1)}, got {array.shape}")
+    commands = array[:, 0]
+    if not np.all(np.isfinite(commands)):
+        raise ValueError(f"action must be finite (a current in A), got {commands}")
+    clipped = np.clip(commands, 0.0, max_current)
+    return clipped, int(np.count_nonzero(clipped != commands))
+
+
+def check_command(action: object, max_current: float) -> tuple[float, bool]:
+    """Single-car fast path of ``check_commands``: (command [A] clipped, whether it was clipped)."""
+    if isinstance(action, np.ndarray) and action.shape == (1,) and action.dtype.kind in "fiu":
+        value = float(action[0])
+    else:
+        try:
+            array = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"action must be numeric, got {action!r}") from error
+        if array.shape != (1,):
+            raise ValueError(f"action must have shape (1,), got {array.shape}")
+        value = float(array[0])
+    if not math.isfinite(value):
+        raise ValueError(f"action must be finite (a current in A), got {value!r}")
+    if value < 0.0:
+        return 0.0, True
+    if value > max_current:
+        return max_current, True
+    return value, False

@@ -1,0 +1,227 @@
+"""MRQuarterCarVectorEnv: N quarter cars stepped at once by the same compiled core."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+from numpy.typing import NDArray
+
+from .damper import Damper, PolynomialMRDamper
+from .dynamics import COST_NAMES
+from .env import _INFO_INDEX, INFO_SIGNALS, NON_FINITE_REWARD, REWARD_TERM_KEYS, observation_space_for
+from .episode import EpisodeRecorder
+from .params import QuarterCarParams
+from .roads import Road, make_road
+from .simulation import DEFAULT_OBSERVATION, Simulation, SuspensionTask, check_commands
+
+__all__ = ["MRQuarterCarVectorEnv"]
+
+
+class MRQuarterCarVectorEnv(VectorEnv):
+    """``num_envs`` independent copies of :class:`MRQuarterCarEnv` in one batched simulation.
+
+    Every sub-env follows exactly the single env's equations, road realisation and reward (sub-env
+    i with seed s + i reproduces ``MRQuarterCarEnv`` reset with seed s + i). Actions have shape
+    (num_envs, 1) [A]; observations (num_envs, obs_dim) float32; rewards float64 (num_envs,);
+    infos are one dict of arrays with ``_key`` masks (Gymnasium's vector convention).
+
+    Arguments: ``num_envs``; ``max_episode_steps`` (optional: truncation after this many steps if
+    shorter than ``duration``; injected by ``gym.make_vec`` from the registration);
+    ``autoreset_mode`` (``AutoresetMode.NEXT_STEP``, the default, or ``SAME_STEP``, which resets
+    inside the ending step and puts the last observation and info in ``final_obs`` /
+    ``final_info``); ``road``: a Road or name for all, or a sequence of num_envs of them (e.g. one
+    sine frequency per sub-env); the other keyword arguments are the single env's.
+    Each sub-env draws its roads from its own generator, seeded ``seed + i`` by ``reset(seed)``.
+    """
+
+    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int, *, max_episode_steps: int | None = None,
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+                 params: QuarterCarParams | None = None, damper: Damper | None = None,
+                 road: Road | str | Sequence[Road | str] | None = None, sim_dt: float = 0.001,
+                 control_dt: float = 0.005, duration: float = 10.0,
+                 observation: Sequence[str] = DEFAULT_OBSERVATION,
+                 reward_weights: Mapping[str, float] | None = None,
+                 render_mode: str | None = None) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
+        if render_mode is not None:
+            raise ValueError(f"MRQuarterCarVectorEnv does not render; render_mode must be None, got {render_mode!r}")
+        try:
+            mode = AutoresetMode(autoreset_mode)
+        except ValueError as error:
+            raise ValueError(f"autoreset_mode must be NEXT_STEP or SAME_STEP, got {autoreset_mode!r}") from error
+        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+            raise ValueError(f"autoreset_mode must be NEXT_STEP or SAME_STEP, got {mode!r}")
+        self.task = SuspensionTask(
+            params=QuarterCarParams() if params is None else params,
+            damper=PolynomialMRDamper() if damper is None else damper,
+            road=make_road("iso-C") if road is None else road,
+            sim_dt=sim_dt, control_dt=control_dt, duration=duration,
+            observation=observation, reward_weights=reward_weights)
+        self.num_envs = int(num_envs)
+        self.task.check_road_count(self.num_envs)
+        self.max_steps = self.task.n_steps
+        if max_episode_steps is not None:
+            if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) \
+                    or max_episode_steps < 1:
+                raise ValueError(f"max_episode_steps must be a positive int or None, got {max_episode_steps!r}")
+            self.max_steps = min(self.max_steps, int(max_episode_steps))
+        self.metadata = {**self.metadata, "autoreset_mode": mode}
+        self.autoreset_mode = mode
+        self.render_mode = None
+        self.single_action_space = spaces.Box(0.0, self.task.max_current, (1,), np.float32)
+        self.single_observation_space = observation_space_for(self.task)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self._sim = Simulation(self.task, self.num_envs)
+        self._recorder = EpisodeRecorder(self.task, self.num_envs)
+        self._rngs = [seeding.np_random()[0] for _ in range(self.num_envs)]
+        self._clipped = np.zeros(self.num_envs, dtype=np.int64)
+        self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
+        self._every = np.ones(self.num_envs, dtype=np.bool_)
+        self._started = False
+
+    @property
+    def observation_names(self) -> tuple[str, ...]:
+        """Names of the observation columns, in order."""
+        return self.task.observation
+
+    @property
+    def params(self) -> QuarterCarParams:
+        return self.task.params
+
+    @property
+    def damper(self) -> Damper:
+        return self.task.damper
+
+    @property
+    def control_dt(self) -> float:
+        return self.task.control_dt
+
+    @property
+    def sim_dt(self) -> float:
+        return self.task.sim_dt
+
+    def _reset_cars(self, cars: NDArray[np.intp]) -> None:
+        for car in cars:
+            self._sim.reset_car(int(car), self._rngs[car])
+            self._recorder.start(int(car))
+            self._clipped[car] = 0
+
+    def reset(self, *, seed: int | Sequence[int | None] | None = None,
+              options: dict[str, Any] | None = None) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        """Reset every sub-env; ``seed`` an int (sub-env i gets seed + i) or one seed per sub-env."""
+        if options:
+            raise ValueError(f"MRQuarterCarVectorEnv.reset takes no options, got {sorted(options)}")
+        if seed is None or isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            super().reset(seed=None if seed is None else int(seed))
+            seeds: list[int | None] = ([None] * self.num_envs if seed is None
+                                       else [int(seed) + i for i in range(self.num_envs)])
+        elif isinstance(seed, Sequence) and len(seed) == self.num_envs:
+            super().reset(seed=None)
+            seeds = list(seed)
+        else:
+            raise ValueError(f"seed must be None, an int or a sequence of {self.num_envs} seeds, got {seed!r}")
+        self._rngs = [seeding.np_random(s)[0] for s in seeds]
+        self._reset_cars(np.arange(self.num_envs))
+        self._autoreset[:] = False
+        self._started = True
+        return self._observation(), self._signal_info(self._every)
+
+    def _observation(self) -> NDArray[np.float32]:
+        return self._sim.signals[:, self.task.observation_index].astype(np.float32)
+
+    def _signal_info(self, mask: NDArray[np.bool_]) -> dict[str, Any]:
+        signals = self._sim.signals
+        mask = mask.copy()
+        info: dict[str, Any] = {}
+        for name, k in zip(INFO_SIGNALS, _INFO_INDEX):
+            info[name] = signals[:, k].copy()
+            info[f"_{name}"] = mask
+        info["time"] = self._sim.time.astype(np.float64)
+        info["_time"] = mask
+        return info
+
+    def step(self, actions: NDArray[np.float32]) -> tuple[NDArray[np.float32], NDArray[np.float64],
+                                                         NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        commands, _ = check_commands(actions, self.num_envs, self.task.max_current)
+        sim = self._sim
+        active = ~self._autoreset          # NEXT_STEP: sub-envs that ended last step only reset
+        clipped = (commands != np.asarray(actions, dtype=np.float64)[:, 0]) & active
+        self._clipped += clipped
+        sim.command[:] = np.where(active, commands, 0.0)
+        sim.advance(active)
+        self._recorder.record(sim.signals[active], sim.step_index[active], np.flatnonzero(active))
+        terms = -(sim.costs * self.task.weights)
+        rewards = terms.sum(axis=1)
+        terminated = ~sim.finite & active
+        truncated = (sim.step_index >= self.max_steps) & active & ~terminated
+        done = terminated | truncated
+        rewards[terminated] = NON_FINITE_REWARD
+        rewards[~active] = 0.0
+        observation = self._observation()
+        observation[terminated] = np.nan_to_num(observation[terminated], nan=0.0, posinf=0.0, neginf=0.0)
+        info = self._signal_info(self._every)
+        for k, key in enumerate(REWARD_TERM_KEYS):
+            info[key] = np.where(active, terms[:, k], 0.0)
+            info[f"_{key}"] = active
+        info["action_clipped"] = clipped
+        info["_action_clipped"] = active
+        info["clipped_actions"] = self._clipped.copy()
+        info["_clipped_actions"] = active
+        if terminated.any():
+            info["non_finite_state"] = terminated.copy()
+            info["_non_finite_state"] = terminated.copy()
+        if done.any():
+            cars = np.flatnonzero(done)
+            metrics = self._recorder.batch_metrics(cars, sim.step_index[cars])
+            info["episode_metrics"] = self._spread(metrics, cars)
+            info["_episode_metrics"] = done.copy()
+        if self.autoreset_mode is AutoresetMode.SAME_STEP:
+            restart = done
+            if done.any():
+                final_info = {key: (value.copy() if isinstance(value, np.ndarray) else value)
+                              for key, value in info.items()}
+                info["final_obs"] = np.where(done[:, None], observation, 0.0).astype(np.float32)
+                info["_final_obs"] = done.copy()
+                info["final_info"] = final_info
+                info["_final_info"] = done.copy()
+        else:
+            restart = ~active
+            self._autoreset = done
+        cars = np.flatnonzero(restart)
+        if cars.size:
+            self._reset_cars(cars)
+            observation[cars] = self._observation()[cars]
+            for name, k in zip(INFO_SIGNALS, _INFO_INDEX):
+                info[name][cars] = sim.signals[cars, k]
+            info["time"][cars] = 0.0
+        return observation, rewards, terminated, truncated, info
+
+    def _spread(self, metrics: dict[str, Any], cars: NDArray[np.intp]) -> dict[str, Any]:
+        """Episode metrics of the cars that ended, as full-length arrays with masks."""
+        mask = np.zeros(self.num_envs, dtype=np.bool_)
+        mask[cars] = metrics["_valid"]
+        out: dict[str, Any] = {}
+        for key, values in metrics.items():
+            if key == "_valid":
+                continue
+            if key == "comfort_class":
+                full = np.full(self.num_envs, "", dtype=object)
+                full[cars] = values
+            else:
+                full = np.full(self.num_envs, np.nan)
+                full[cars] = values
+            out[key] = full
+            out[f"_{key}"] = mask
+        return out
