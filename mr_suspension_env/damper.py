@@ -87,21 +87,24 @@ def damper_parts(v: float, table: NDArray[np.float64]) -> tuple[float, float, fl
 def damper_force(v: float, current: float, table: NDArray[np.float64]) -> float:
     """F(v, I) [N], eq. (3): the hot path of the dynamics core and of ``Damper.force``.
 
-    Inside the fitted range the polynomials are evaluated by Estrin's scheme (a shorter chain
-    of dependent operations than Horner's, which matters inside RK4); beyond +-v_fit the
-    linear extension of ``damper_parts`` applies.
+    The same numbers as ``damper_parts`` (to rounding), written for speed: Estrin's scheme (a
+    shorter chain of dependent operations than Horner's) and no branches.
     """
     v_fit = table[_V_FIT]
-    if v > v_fit or v < -v_fit:
-        a_val, b_val, _, _ = damper_parts(v, table)
-        return a_val + current * b_val
-    v2 = v * v
-    v4 = v2 * v2
-    a_val = ((table[0] + table[1] * v) + v2 * (table[2] + table[3] * v)
-             + v4 * ((table[4] + table[5] * v) + v2 * table[6]))
-    b_val = ((table[7] + table[8] * v) + v2 * (table[9] + table[10] * v)
-             + v4 * ((table[11] + table[12] * v) + v2 * table[13]))
-    return a_val + current * b_val
+    edge = v if v < v_fit else v_fit          # clamp to [-v_fit, v_fit] with selects, not
+    edge = edge if edge > -v_fit else -v_fit  # branches, so that batch loops vectorise
+    beyond = v - edge                         # 0 inside the fitted range
+    e2 = edge * edge
+    e4 = e2 * e2
+    a_val = ((table[0] + table[1] * edge) + e2 * (table[2] + table[3] * edge)
+             + e4 * ((table[4] + table[5] * edge) + e2 * table[6]))
+    b_val = ((table[7] + table[8] * edge) + e2 * (table[9] + table[10] * edge)
+             + e4 * ((table[11] + table[12] * edge) + e2 * table[13]))
+    a_slope = ((table[1] + 2.0 * table[2] * edge) + e2 * (3.0 * table[3] + 4.0 * table[4] * edge)
+               + e4 * (5.0 * table[5] + 6.0 * table[6] * edge))
+    b_slope = ((table[8] + 2.0 * table[9] * edge) + e2 * (3.0 * table[10] + 4.0 * table[11] * edge)
+               + e4 * (5.0 * table[12] + 6.0 * table[13] * edge))
+    return (a_val + a_slope * beyond) + current * (b_val + b_slope * beyond)
 
 
 @njit(cache=True)

@@ -1,6 +1,7 @@
 """The one batched dynamics core: eqs. (1)-(2), fixed-step RK4, over a batch of n cars.
 
-State of each car (SI units, from static equilibrium), columns of an array of shape (n, 5):
+State of each car (SI units, from static equilibrium): the rows of an array of shape (5, n)
+(structure of arrays: the batch is the last, contiguous axis, so the kernels vectorise over it):
 
     body_pos   z_s  [m]      body_vel   z_s' [m/s]
     wheel_pos  z_u  [m]      wheel_vel  z_u' [m/s]
@@ -18,14 +19,14 @@ the vector env, the benchmarks and the reference tests all call them.
 from __future__ import annotations
 
 import math
-import types
 from dataclasses import dataclass, field
 
+import llvmlite.binding as llvm
 import numpy as np
 from numba import njit, prange
 from numpy.typing import ArrayLike, NDArray
 
-from .damper import Damper, PolynomialMRDamper, damper_force
+from .damper import TABLE_SIZE, Damper, PolynomialMRDamper, damper_force
 from .params import QuarterCarParams, check_positive
 
 __all__ = [
@@ -33,8 +34,15 @@ __all__ = [
     "SIGNAL_NAMES",
     "COST_NAMES",
     "QuarterCarModel",
+    "advance_cars",
+    "advance_batch",
     "physics_substeps",
 ]
+
+# The batch loop of ``advance_cars`` touches a dozen array rows; LLVM's default budget of
+# run-time alias checks (128) is too small for it and leaves the loop scalar, about 4x slower.
+# Raising the budget changes no result: it only lets the vectoriser emit its overlap checks.
+llvm.set_option("", "-vectorize-memory-check-threshold=1024")
 
 STATE_NAMES: tuple[str, ...] = ("body_pos", "body_vel", "wheel_pos", "wheel_vel", "current")
 BODY_POS, BODY_VEL, WHEEL_POS, WHEEL_VEL, CURRENT = range(5)
@@ -65,10 +73,15 @@ N_SIGNALS = len(SIGNAL_NAMES)
 COST_NAMES: tuple[str, ...] = ("comfort", "road_holding", "working_space", "effort")
 N_COSTS = len(COST_NAMES)
 
+#: Signals the kernel records every control period for the episode metrics.
+RECORDED_SIGNALS: tuple[str, ...] = ("body_acc", "deflection", "tire_force", "current")
+RECORDED_INDEX: tuple[int, ...] = tuple(SIGNAL_INDEX[name] for name in RECORDED_SIGNALS)
+N_RECORDED = len(RECORDED_SIGNALS)
+
 # Layout of the packed plant vector passed to the kernels.
 (P_MS, P_MU, P_KS, P_KT, P_CT, P_STROKE, P_KSTOP, P_BUMP, P_LIFT,
- P_STATIC, P_TAU, P_IMAX, P_INV_MS, P_INV_MU, P_INV_TAU) = range(15)
-N_PLANT = 15
+ P_STATIC, P_TAU, P_IMAX, P_INV_MS, P_INV_MU, P_INV_TAU, P_STOP_AT, P_TIRE_FLOOR) = range(17)
+N_PLANT = 17
 
 
 @njit(cache=True, inline="always")
@@ -77,14 +90,15 @@ def _forces(zs: float, vs: float, zu: float, vu: float, current: float, zr: floa
     """(suspension force on the body, downward [N]; damper force [N]; dynamic tire force [N])."""
     deflection = zs - zu
     f_damper = damper_force(vs - vu, current, table)                     # f_mr of eq. (3)
-    f_spring = plant[P_KS] * deflection                                 # k_s (z_s - z_u)
-    if plant[P_BUMP] != 0.0:                                            # elastic bump stops
-        excess = abs(deflection) - plant[P_STROKE]
-        if excess > 0.0:
-            f_spring += math.copysign(plant[P_KSTOP] * excess, deflection)
-    f_tire = plant[P_KT] * (zr - zu) + plant[P_CT] * (vr - vu)         # -k_t (z_u - z_r) of eq. (2)
-    if plant[P_LIFT] != 0.0 and f_tire < -plant[P_STATIC]:            # the tire cannot pull
-        f_tire = -plant[P_STATIC]
+    # k_s (z_s - z_u), plus the bump stops beyond the stroke (P_STOP_AT = inf when disabled;
+    # written without branches so the batch loop vectorises)
+    excess = abs(deflection) - plant[P_STOP_AT]
+    excess = excess if excess > 0.0 else 0.0
+    f_spring = plant[P_KS] * deflection + math.copysign(plant[P_KSTOP] * excess, deflection)
+    # -k_t (z_u - z_r) of eq. (2); with lift-off the contact force cannot pull (P_TIRE_FLOOR is
+    # minus the static load, else -inf)
+    f_tire = plant[P_KT] * (zr - zu) + plant[P_CT] * (vr - vu)
+    f_tire = f_tire if f_tire > plant[P_TIRE_FLOOR] else plant[P_TIRE_FLOOR]
     return f_spring + f_damper, f_damper, f_tire
 
 
@@ -122,107 +136,191 @@ def _rk4_step(zs: float, vs: float, zu: float, vu: float, current: float, comman
             current + w * (a[4] + 2.0 * b[4] + 2.0 * c[4] + d[4]))
 
 
-@njit(cache=True)
-def _write_signals(zs: float, vs: float, zu: float, vu: float, current: float, zr: float, vr: float,
-                   plant: NDArray[np.float64], table: NDArray[np.float64],
-                   out: NDArray[np.float64], row: int) -> None:
-    """Fill out[row] (SIGNAL_NAMES order) for one state at road (zr, vr)."""
-    f_susp, f_damper, f_tire = _forces(zs, vs, zu, vu, current, zr, vr, plant, table)
-    out[row, 0] = zs
-    out[row, 1] = vs
-    out[row, 2] = zu
-    out[row, 3] = vu
-    out[row, 4] = current
-    out[row, 5] = zs - zu
-    out[row, 6] = vs - vu
-    out[row, 7] = -f_susp * plant[P_INV_MS]
-    out[row, 8] = (f_susp + f_tire) * plant[P_INV_MU]
-    out[row, 9] = f_tire
-    out[row, 10] = zr
-    out[row, 11] = vr
-    out[row, 12] = f_damper
-    out[row, 13] = zu - zr
+@njit(cache=True, inline="always")
+def _store_state_signals(out: NDArray[np.float64], i: int, on: bool, zs: float, vs: float,
+                         zu: float, vu: float, current: float) -> None:
+    """Write rows 0-6 of SIGNAL_NAMES (the state and the deflection) into column i of out if
+    ``on`` (a select, not a branch, so that batch loops vectorise)."""
+    out[0, i] = zs if on else out[0, i]
+    out[1, i] = vs if on else out[1, i]
+    out[2, i] = zu if on else out[2, i]
+    out[3, i] = vu if on else out[3, i]
+    out[4, i] = current if on else out[4, i]
+    out[5, i] = zs - zu if on else out[5, i]
+    out[6, i] = vs - vu if on else out[6, i]
 
 
-def _advance_impl(state, command, active, road_height, road_velocity, step_index, n_sub, dt, plant,
-                  table, signals, costs, finite):
-    """Advance every car by one control period of n_sub RK4 steps with its command held.
+@njit(cache=True, inline="always")
+def _store_force_signals(out: NDArray[np.float64], i: int, zs: float, vs: float, zu: float,
+                         vu: float, current: float, zr: float, vr: float,
+                         plant: NDArray[np.float64], table: NDArray[np.float64]) -> None:
+    """Write rows 7-13 of SIGNAL_NAMES (accelerations, forces, road) into column i of out.
 
-    road_height/road_velocity: (n_samples, n) samples on the half-step grid (time-major, so a
-    step reads the batch contiguously); car i's control period number step_index[i] covers
-    physics steps step_index[i]*n_sub ... + n_sub - 1. Writes the end-of-period signals, the
-    period-averaged cost terms (COST_NAMES) and a finiteness flag, and counts the period in
-    step_index. Cars with active[i] False are left untouched.
+    Unconditional: with a select on the car being active, as in ``_store_state_signals``, this
+    loop (and a loop storing all 14 rows) does not vectorise; callers restore inactive cars.
     """
-    n = state.shape[0]
+    f_susp, f_damper, f_tire = _forces(zs, vs, zu, vu, current, zr, vr, plant, table)
+    out[7, i] = -f_susp * plant[P_INV_MS]            # eq. (1)
+    out[8, i] = (f_susp + f_tire) * plant[P_INV_MU]  # eq. (2)
+    out[9, i] = f_tire
+    out[10, i] = zr
+    out[11, i] = vr
+    out[12, i] = f_damper
+    out[13, i] = zu - zr
+
+
+# Layout of the packed constants of ``advance_cars``: plant | damper table | weights | run.
+C_TABLE = N_PLANT
+C_WEIGHTS = C_TABLE + TABLE_SIZE
+C_DT = C_WEIGHTS + N_COSTS
+C_SUBSTEPS = C_DT + 1
+C_MAX_PERIODS = C_DT + 2
+N_CONSTANTS = C_DT + 3
+
+
+@njit(cache=True, fastmath={"contract"}, error_model="numpy")
+def advance_cars(state, command, active, road, period, constants, signals, history,
+                   observation_index, observation, returns, flags, lo, hi):
+    """Advance the active cars lo <= i < hi by control period ``period`` (n_sub RK4 steps,
+    their commands held); all of them must be at that period (``Simulation`` groups them), so
+    that they share the road rows and the loop over cars vectorises.
+
+    Arrays, batch axis last (n cars): state (5, n) [updated]; command (n,) [A]; active (n,)
+    bool; road (n_samples, 2, n) height and velocity on the half-step grid (period p covers
+    samples 2 p n_sub ... 2 (p + 1) n_sub); constants (N_CONSTANTS,), see
+    ``QuarterCarModel.constants``; observation_index (k,) the rows of signals observed.
+    Outputs for the active cars (the others are left untouched, except rows 7-13 of signals,
+    which are recomputed for every car from its state and road row s: see Simulation.advance):
+    signals (N_SIGNALS, n) at the end of the period; history[period] (n, N_RECORDED) the RECORDED_SIGNALS; observation (n, k)
+    float32; returns (1 + N_COSTS, n): row 0 the reward, the sum (in COST_NAMES order) of rows
+    1.. = -weight * cost term averaged over the physics steps; flags (2, n): terminated
+    (non-finite state), truncated (the period count reached max_periods).
+    Returns how many of these cars ended their episode.
+    """
+    plant = constants[:N_PLANT]
+    table = constants[C_TABLE:C_WEIGHTS]
+    dt = constants[C_DT]
+    n_sub = int(constants[C_SUBSTEPS])
+    max_periods = int(constants[C_MAX_PERIODS])
     inv_static = 1.0 / plant[P_STATIC]
     inv_stroke = 1.0 / plant[P_STROKE]
     inv_imax = 1.0 / plant[P_IMAX]
+    inv_sub = 1.0 / n_sub
     lag = plant[P_TAU] > 0.0
-    for i in prange(n):
-        if not active[i]:
-            continue
-        cmd = command[i]
-        zs, vs, zu, vu = state[i, 0], state[i, 1], state[i, 2], state[i, 3]
-        current = state[i, 4] if lag else cmd  # no lag: the command is the applied current
-        acc_sum = 0.0
-        tire_sum = 0.0
-        travel_sum = 0.0
-        effort_sum = 0.0
-        base = 2 * step_index[i] * n_sub
-        for j in range(n_sub):
-            s = base + 2 * j
-            zs, vs, zu, vu, current = _rk4_step(
-                zs, vs, zu, vu, current, cmd, road_height[s, i], road_velocity[s, i],
-                road_height[s + 1, i], road_velocity[s + 1, i], road_height[s + 2, i],
-                road_velocity[s + 2, i], dt, plant, table)
-            f_susp, _, f_tire = _forces(zs, vs, zu, vu, current, road_height[s + 2, i],
-                                        road_velocity[s + 2, i], plant, table)
+    # Unsigned loop indices: numba then emits no negative-index wraparound, which would keep
+    # LLVM from vectorising the loops over cars.
+    first = np.uint64(lo)
+    last = np.uint64(hi)
+    for i in range(first, last):
+        if active[i]:
+            if not lag:
+                state[4, i] = command[i]  # no lag: the command is the applied current
+            for q in range(1 + N_COSTS):
+                returns[q, i] = 0.0
+    s = 2 * period * n_sub
+    for _ in range(n_sub):
+        for i in range(first, last):  # straight-line code: vectorised over the cars
+            zs, vs, zu, vu, current = state[0, i], state[1, i], state[2, i], state[3, i], state[4, i]
+            nzs, nvs, nzu, nvu, ncur = _rk4_step(
+                zs, vs, zu, vu, current, command[i], road[s, 0, i], road[s, 1, i],
+                road[s + 1, 0, i], road[s + 1, 1, i], road[s + 2, 0, i], road[s + 2, 1, i],
+                dt, plant, table)
+            f_susp, _, f_tire = _forces(nzs, nvs, nzu, nvu, ncur, road[s + 2, 0, i],
+                                        road[s + 2, 1, i], plant, table)
             body_acc = -f_susp * plant[P_INV_MS]                          # eq. (1)
-            acc_sum += body_acc * body_acc
-            tire_sum += (f_tire * inv_static) ** 2
-            travel_sum += ((zs - zu) * inv_stroke) ** 2
-            effort_sum += (current * inv_imax) ** 2
-        state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4] = zs, vs, zu, vu, current
-        s_end = base + 2 * n_sub
-        _write_signals(zs, vs, zu, vu, current, road_height[s_end, i], road_velocity[s_end, i],
-                       plant, table, signals, i)
-        costs[i, 0] = acc_sum / n_sub
-        costs[i, 1] = tire_sum / n_sub
-        costs[i, 2] = travel_sum / n_sub
-        costs[i, 3] = effort_sum / n_sub
-        step_index[i] += 1
-        finite[i] = (math.isfinite(zs) and math.isfinite(vs) and math.isfinite(zu)
-                     and math.isfinite(vu) and math.isfinite(current))
+            tire_load = f_tire * inv_static
+            travel = (nzs - nzu) * inv_stroke
+            effort = ncur * inv_imax
+            on = active[i]
+            state[0, i] = nzs if on else zs
+            state[1, i] = nvs if on else vs
+            state[2, i] = nzu if on else zu
+            state[3, i] = nvu if on else vu
+            state[4, i] = ncur if on else current
+            returns[1, i] += body_acc * body_acc if on else 0.0
+            returns[2, i] += tire_load * tire_load if on else 0.0  # (x ** 2 would not vectorise)
+            returns[3, i] += travel * travel if on else 0.0
+            returns[4, i] += effort * effort if on else 0.0
+        s += 2
+    for i in range(first, last):  # vectorised too: selects instead of branches
+        _store_state_signals(signals, i, active[i], state[0, i], state[1, i], state[2, i],
+                             state[3, i], state[4, i])
+    for i in range(first, last):  # every car of the block: see _store_force_signals
+        _store_force_signals(signals, i, state[0, i], state[1, i], state[2, i],
+                             state[3, i], state[4, i], road[s, 0, i], road[s, 1, i], plant, table)
+    for i in range(first, last):  # (a separate loop: fewer arrays per loop, or LLVM gives up)
+        on = active[i]
+        zs, vs, zu, vu, current = state[0, i], state[1, i], state[2, i], state[3, i], state[4, i]
+        r0 = -constants[C_WEIGHTS] * (returns[1, i] * inv_sub)
+        r1 = -constants[C_WEIGHTS + 1] * (returns[2, i] * inv_sub)
+        r2 = -constants[C_WEIGHTS + 2] * (returns[3, i] * inv_sub)
+        r3 = -constants[C_WEIGHTS + 3] * (returns[4, i] * inv_sub)
+        returns[0, i] = r0 + r1 + r2 + r3 if on else returns[0, i]
+        returns[1, i] = r0 if on else returns[1, i]
+        returns[2, i] = r1 if on else returns[2, i]
+        returns[3, i] = r2 if on else returns[3, i]
+        returns[4, i] = r3 if on else returns[4, i]
+        finite = (math.isfinite(zs) & math.isfinite(vs) & math.isfinite(zu)
+                  & math.isfinite(vu) & math.isfinite(current))
+        flags[0, i] = (not finite) if on else flags[0, i]
+        flags[1, i] = (finite & (period + 1 >= max_periods)) if on else flags[1, i]
+    ended = 0
+    for i in range(first, last):
+        if active[i]:
+            for q in range(N_RECORDED):
+                history[period, i, q] = signals[RECORDED_INDEX[q], i]
+            for q in range(observation_index.size):
+                observation[i, q] = signals[observation_index[q], i]
+            ended += flags[0, i] | flags[1, i]
+    return ended
 
 
-# One source, compiled twice: serial for small batches (no thread start-up cost per call) and
-# threaded over the batch axis for large ones.
-# (The parallel build gets its own function object and name so that numba's on-disk cache
-# keeps the two builds apart.)
-_advance_serial = njit(cache=True)(_advance_impl)
-_advance_parallel = njit(cache=True, parallel=True)(
-    types.FunctionType(_advance_impl.__code__, _advance_impl.__globals__, "_advance_parallel"))
-_advance_parallel.py_func.__qualname__ = "_advance_parallel"
+@njit(cache=True, parallel=True)
+def _advance_parallel(state, command, active, road, period, constants, signals, history,
+                      observation_index, observation, returns, flags):
+    """``advance_cars`` over all cars, blocks of BLOCK cars shared among the threads."""
+    n = state.shape[1]
+    n_blocks = (n + BLOCK - 1) // BLOCK
+    ended = 0
+    for block in prange(n_blocks):
+        lo = block * BLOCK
+        hi = lo + BLOCK if lo + BLOCK < n else n
+        ended += advance_cars(state, command, active, road, period, constants, signals, history,
+                                observation_index, observation, returns, flags, lo, hi)
+    return ended
 
-PARALLEL_THRESHOLD = 64
+
+def advance_batch(state, command, active, road, period, constants, signals, history,
+                  observation_index, observation, returns, flags) -> int:
+    """``advance_cars`` over all n cars (threaded for large batches); returns episodes ended."""
+    n = state.shape[1]
+    if n >= PARALLEL_THRESHOLD:
+        return _advance_parallel(state, command, active, road, period, constants, signals,
+                                 history, observation_index, observation, returns, flags)
+    return advance_cars(state, command, active, road, period, constants, signals, history,
+                        observation_index, observation, returns, flags, 0, n)
+
+
+PARALLEL_THRESHOLD = 256  # cars; below it the serial build is faster
+BLOCK = 128               # cars per block (one thread's share at a time)
 
 
 @njit(cache=True)
 def _rhs_batch(state, command, road_height, road_velocity, plant, table, out):
-    for i in range(state.shape[0]):
-        x = state[i]
-        d = _derivatives(x[0], x[1], x[2], x[3], x[4], command[i], road_height[i], road_velocity[i],
-                         plant, table)
+    for i in range(state.shape[1]):
+        d = _derivatives(state[0, i], state[1, i], state[2, i], state[3, i], state[4, i], command[i],
+                         road_height[i], road_velocity[i], plant, table)
         for j in range(5):
-            out[i, j] = d[j]
+            out[j, i] = d[j]
 
 
 @njit(cache=True)
 def _signals_batch(state, road_height, road_velocity, plant, table, out):
-    for i in range(state.shape[0]):
-        _write_signals(state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4],
-                       road_height[i], road_velocity[i], plant, table, out, i)
+    for i in range(state.shape[1]):
+        zs, vs, zu, vu, current = state[0, i], state[1, i], state[2, i], state[3, i], state[4, i]
+        _store_state_signals(out, i, True, zs, vs, zu, vu, current)
+        _store_force_signals(out, i, zs, vs, zu, vu, current, road_height[i],
+                             road_velocity[i], plant, table)
 
 
 def physics_substeps(control_dt: float, sim_dt: float) -> int:
@@ -273,6 +371,8 @@ class QuarterCarModel:
         plant[P_INV_MU] = 1.0 / p.unsprung_mass
         tau = self.damper.time_constant
         plant[P_INV_TAU] = 1.0 / tau if tau > 0.0 else 0.0
+        plant[P_STOP_AT] = p.stroke if p.bump_stops else math.inf
+        plant[P_TIRE_FLOOR] = -p.static_load if p.tire_lift_off else -math.inf
         plant.flags.writeable = False
         table = self.damper.table
         table.flags.writeable = False
@@ -288,45 +388,46 @@ class QuarterCarModel:
         return self.damper.time_constant > 0.0
 
     def initial_state(self, n: int, road_height: ArrayLike = 0.0) -> NDArray[np.float64]:
-        """(n, 5) static equilibrium on a road at height ``road_height`` [m], current 0 A."""
-        state = np.zeros((n, len(STATE_NAMES)))
-        state[:, BODY_POS] = road_height
-        state[:, WHEEL_POS] = road_height
+        """(5, n) static equilibrium on a road at height ``road_height`` [m], current 0 A."""
+        state = np.zeros((len(STATE_NAMES), n))
+        state[BODY_POS] = road_height
+        state[WHEEL_POS] = road_height
         return state
 
-    def advance(self, state: NDArray[np.float64], command: NDArray[np.float64],
-                active: NDArray[np.bool_], road_height: NDArray[np.float64], road_velocity: NDArray[np.float64],
-                step_index: NDArray[np.int64], n_sub: int, sim_dt: float,
-                signals: NDArray[np.float64], costs: NDArray[np.float64], finite: NDArray[np.bool_]) -> None:
-        """One control period for each active car (see ``_advance_impl``); arrays are updated in place.
+    def constants(self, sim_dt: float, n_sub: int, max_periods: int,
+                  weights: ArrayLike) -> NDArray[np.float64]:
+        """The packed constants of ``advance``: plant, damper table, reward weights
+        (COST_NAMES order), physics step [s], substeps per period, truncation length."""
+        weights = np.asarray(weights, dtype=np.float64)
+        if weights.shape != (N_COSTS,):
+            raise ValueError(f"weights must have {N_COSTS} entries, got shape {weights.shape}")
+        return np.concatenate([self.plant, self.table, weights, [sim_dt, n_sub, max_periods]])
 
-        No validation here: this is the hot path, the envs validate once at construction.
-        """
-        kernel = _advance_parallel if state.shape[0] >= PARALLEL_THRESHOLD else _advance_serial
-        kernel(state, command, active, road_height, road_velocity, step_index, n_sub, sim_dt,
-               self.plant, self.table, signals, costs, finite)
+    def _batch(self, state: ArrayLike, *per_car: ArrayLike) -> tuple[NDArray[np.float64], ...]:
+        x = np.asarray(state, dtype=np.float64)
+        if x.ndim not in (1, 2) or x.shape[0] != len(STATE_NAMES):
+            raise ValueError(f"state must have shape (5,) or (5, n), got {x.shape}")
+        x2 = np.ascontiguousarray(x.reshape(len(STATE_NAMES), -1))
+        n = x2.shape[1]
+        return (x2, *(np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=np.float64), (n,)))
+                      for a in per_car))
 
     def rhs(self, state: ArrayLike, command: ArrayLike, road_height: ArrayLike = 0.0,
             road_velocity: ArrayLike = 0.0) -> NDArray[np.float64]:
-        """Time derivative of ``state`` ((5,) or (n, 5)) under ``command`` [A] and the road."""
-        x = np.atleast_2d(np.asarray(state, dtype=np.float64))
-        n = x.shape[0]
+        """Time derivative of ``state`` ((5,) or (5, n), rows STATE_NAMES) under ``command`` [A]
+        and the road height [m] and velocity [m/s] (scalars or (n,))."""
+        x, command, road_height, road_velocity = self._batch(state, command, road_height, road_velocity)
         out = np.empty_like(x)
-        _rhs_batch(np.ascontiguousarray(x), *(np.broadcast_to(np.asarray(a, float), (n,)).copy()
-                                                for a in (command, road_height, road_velocity)),
-                   self.plant, self.table, out)
+        _rhs_batch(x, command, road_height, road_velocity, self.plant, self.table, out)
         return out.reshape(np.shape(state))
 
     def signals(self, state: ArrayLike, road_height: ArrayLike = 0.0,
                 road_velocity: ArrayLike = 0.0) -> dict[str, NDArray[np.float64]]:
-        """Every signal of SIGNAL_NAMES for states (5,) or (n, 5) (column 4: the applied current)."""
-        x = np.atleast_2d(np.asarray(state, dtype=np.float64))
-        n = x.shape[0]
-        out = np.empty((n, N_SIGNALS))
-        _signals_batch(np.ascontiguousarray(x), *(np.broadcast_to(np.asarray(a, float), (n,)).copy()
-                                                   for a in (road_height, road_velocity)),
-                       self.plant, self.table, out)
-        return {name: out[:, k].reshape(np.shape(state)[:-1]) for k, name in enumerate(SIGNAL_NAMES)}
+        """Every signal of SIGNAL_NAMES for states (5,) or (5, n) (row 4: the applied current)."""
+        x, road_height, road_velocity = self._batch(state, road_height, road_velocity)
+        out = np.empty((N_SIGNALS, x.shape[1]))
+        _signals_batch(x, road_height, road_velocity, self.plant, self.table, out)
+        return {name: out[k].reshape(np.shape(state)[1:]) for k, name in enumerate(SIGNAL_NAMES)}
 
     def equilibrium(self, current: float) -> NDArray[np.float64]:
         """Static equilibrium (z_r = 0) at a constant current [A], eq. (27)'s X_e plant part.

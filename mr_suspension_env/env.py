@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import operator
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -12,7 +13,7 @@ from numpy.typing import NDArray
 
 from .damper import Damper, PolynomialMRDamper
 from .dynamics import COST_NAMES, SIGNAL_INDEX
-from .episode import EpisodeRecorder
+from .episode import single_episode_metrics
 from .params import QuarterCarParams
 from .render import render_frame
 from .roads import Road, make_road
@@ -23,6 +24,7 @@ __all__ = ["MRQuarterCarEnv", "observation_space_for", "INFO_SIGNALS"]
 #: Signals copied into every step's info (SI units; see dynamics.SIGNAL_NAMES).
 INFO_SIGNALS: tuple[str, ...] = ("body_acc", "deflection", "tire_force", "current", "road_height")
 _INFO_INDEX = [SIGNAL_INDEX[name] for name in INFO_SIGNALS]
+_pick_info = operator.itemgetter(*_INFO_INDEX)
 #: Reward of the step on which the state became non-finite (finite, so learners ingest no NaN).
 NON_FINITE_REWARD = -1.0e6
 REWARD_TERM_KEYS: tuple[str, ...] = tuple(f"reward_{name}" for name in COST_NAMES)
@@ -134,8 +136,6 @@ class MRQuarterCarEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.action_space = spaces.Box(0.0, self.task.max_current, (1,), np.float32)
         self.observation_space = observation_space_for(self.task)
         self._sim = Simulation(self.task, 1)
-        self._recorder = EpisodeRecorder(self.task, 1)
-        self._obs_index = self.task.observation_index
         self._weights = self.task.weights
         self._clipped = 0
         self._needs_reset = True
@@ -183,13 +183,12 @@ class MRQuarterCarEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                 raise ValueError(f"unknown reset option(s) {unknown}; known: ['road']")
             road = make_road(options["road"])
         self._sim.reset_car(0, self.np_random, road)
-        self._recorder.start(0)
         self._clipped = 0
         self._needs_reset = False
-        signals = self._sim.signals[0]
-        info = {name: float(signals[k]) for name, k in zip(INFO_SIGNALS, _INFO_INDEX)}
+        signals = self._sim.signals[:, 0]
+        info: dict[str, Any] = dict(zip(INFO_SIGNALS, signals[_INFO_INDEX].tolist()))
         info["time"] = 0.0
-        return signals[self._obs_index].astype(np.float32), info
+        return self._sim.observation()[0], info
 
     def step(self, action: NDArray[np.float32]) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         if self._needs_reset:
@@ -198,12 +197,11 @@ class MRQuarterCarEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         command, clipped = check_command(action, self.task.max_current)
         self._clipped += clipped
         sim.command[0] = command
-        sim.advance()
-        signals = sim.signals[0]
-        self._recorder.record(signals, sim.step_index)
-        r_comfort, r_road, r_space, r_effort = (-(sim.costs[0] * self._weights)).tolist()
-        reward = r_comfort + r_road + r_space + r_effort
-        body_acc, deflection, tire_force, current, road_height = signals[_INFO_INDEX].tolist()
+        observation, ended = sim.advance()
+        observation = observation[0]
+        reward, r_comfort, r_road, r_space, r_effort = sim.returns[:, 0].tolist()
+        # reward == r_comfort + r_road + r_space + r_effort exactly (summed in that order)
+        body_acc, deflection, tire_force, current, road_height = _pick_info(sim.signals[:, 0].tolist())
         steps = int(sim.step_index[0])
         info: dict[str, Any] = {
             "body_acc": body_acc, "deflection": deflection, "tire_force": tire_force,
@@ -213,20 +211,17 @@ class MRQuarterCarEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             "time": steps * self.task.control_dt, "action_clipped": clipped,
             "clipped_actions": self._clipped,
         }
-        observation = signals[self._obs_index].astype(np.float32)
-        terminated = not sim.finite[0]
-        truncated = steps >= self.task.n_steps
-        if terminated:
-            info["non_finite_state"] = True
-            observation = np.nan_to_num(observation, nan=0.0, posinf=0.0, neginf=0.0)
-            reward = NON_FINITE_REWARD
-        if terminated or truncated:
+        terminated, truncated = sim.flags[:, 0].tolist()
+        if ended:
             self._needs_reset = True
-            info["episode_metrics"] = self._recorder.metrics(0, steps)
-        return observation, float(reward), terminated, truncated, info
+            if terminated:
+                info["non_finite_state"] = True
+                observation = np.nan_to_num(observation, nan=0.0, posinf=0.0, neginf=0.0)
+                reward = NON_FINITE_REWARD
+            info["episode_metrics"] = single_episode_metrics(sim)
+        return observation, reward, terminated, truncated, info
 
     def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode != "rgb_array":
             return None
-        signals = self._sim.signals[0]
-        return render_frame(signals, self.task.params.stroke)
+        return render_frame(self._sim.signals[:, 0], self.task.params.stroke)

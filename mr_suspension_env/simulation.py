@@ -15,11 +15,12 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from .damper import Damper, PolynomialMRDamper
-from .dynamics import (COST_NAMES, N_COSTS, N_SIGNALS, SIGNAL_INDEX, SIGNAL_NAMES, QuarterCarModel,
-                       physics_substeps)
+from .dynamics import (COST_NAMES, N_COSTS, N_RECORDED, N_SIGNALS, SIGNAL_INDEX, SIGNAL_NAMES,
+                       QuarterCarModel, advance_batch, advance_cars, physics_substeps)
 from .params import QuarterCarParams, check_nonnegative, check_positive
 from .roads import ISO8608, Road, make_road
 
@@ -163,16 +164,20 @@ class SuspensionTask:
 class Simulation:
     """Run-time arrays of n cars on one task, advanced one control period at a time.
 
-    Attributes (read them, do not write them)
+    Attributes (read them; write only ``command``)
     ----------
-    state : (n, 5) float64, columns dynamics.STATE_NAMES
-    signals : (n, N_SIGNALS) float64, the signals at the current time (dynamics.SIGNAL_NAMES)
-    costs : (n, N_COSTS) float64, the unweighted cost terms of the last period
-    finite : (n,) bool, whether each state is finite
-    step_index : (n,) int64, control periods done in the current episode
+    state : (5, n) float64, rows dynamics.STATE_NAMES
+    command : (n,) float64, the commanded current [A] held over the next period
+    signals : (N_SIGNALS, n) float64, rows dynamics.SIGNAL_NAMES, at each car's current time
+    step_index : (n,) int64, control periods done in each car's episode
+    history : (n_steps, n, 4) float64, dynamics.RECORDED_SIGNALS after every period
+    returns : (1 + N_COSTS, n) float64, of the last period: the reward, then the reward terms
+        (-weight * cost, COST_NAMES order) that add up to it
+    flags : (2, n) bool, of the last period: terminated (non-finite state), truncated
+    road : (n_samples, 2, n) float64, road height [m] and velocity [m/s] on the half-step grid
     """
 
-    def __init__(self, task: SuspensionTask, n: int) -> None:
+    def __init__(self, task: SuspensionTask, n: int, max_periods: int | None = None) -> None:
         if not isinstance(task, SuspensionTask):
             raise TypeError(f"task must be a SuspensionTask, got {type(task).__name__}")
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
@@ -180,15 +185,19 @@ class Simulation:
         task.check_road_count(int(n))
         self.task = task
         self.n = int(n)
+        self.max_periods = task.n_steps if max_periods is None else min(task.n_steps, int(max_periods))
         self.state = task.model.initial_state(self.n)
         self.command = np.zeros(self.n)
-        self.road_height = np.zeros((task.n_samples, self.n))
-        self.road_velocity = np.zeros((task.n_samples, self.n))
+        self.road = np.zeros((task.n_samples, 2, self.n))
         self.step_index = np.zeros(self.n, dtype=np.int64)
-        self.signals = np.zeros((self.n, N_SIGNALS))
-        self.costs = np.zeros((self.n, N_COSTS))
-        self.finite = np.ones(self.n, dtype=np.bool_)
+        self.signals = np.zeros((N_SIGNALS, self.n))
+        self.history = np.zeros((task.n_steps, self.n, N_RECORDED))
+        self.returns = np.zeros((1 + N_COSTS, self.n))
+        self.flags = np.zeros((2, self.n), dtype=np.bool_)
+        self.constants = task.model.constants(task.sim_dt, task.n_sub, self.max_periods, task.weights)
         self._all = np.ones(self.n, dtype=np.bool_)
+        self._synchronous = True  # every car at the same period
+        self._obs_width = len(task.observation)
 
     def reset_car(self, car: int, rng: np.random.Generator, road: Road | None = None) -> None:
         """Start car ``car`` at rest on a fresh realisation of its road drawn from ``rng``."""
@@ -196,29 +205,75 @@ class Simulation:
         profile = task.road_for(car) if road is None else road
         realisation = profile.realise(rng, task.duration)
         height, velocity = realisation.sample(0.0, 0.5 * task.sim_dt, task.n_samples)
-        self.road_height[:, car] = height
-        self.road_velocity[:, car] = velocity
-        self.state[car] = task.model.initial_state(1, height[0])[0]
+        self.road[:, 0, car] = height
+        self.road[:, 1, car] = velocity
+        self.state[:, car] = task.model.initial_state(1, height[0])[:, 0]
         self.command[car] = 0.0
         self.step_index[car] = 0
-        self.costs[car] = 0.0
-        self.finite[car] = True
-        row = task.model.signals(self.state[car], height[0], velocity[0])
+        self._synchronous = self.n == 1 or bool(self.step_index.min() == self.step_index.max())
+        self.returns[:, car] = 0.0
+        self.flags[:, car] = False
+        self.history[:, car] = 0.0
+        row = task.model.signals(self.state[:, car], height[0], velocity[0])
         for k, name in enumerate(SIGNAL_NAMES):
-            self.signals[car, k] = row[name]
+            self.signals[k, car] = row[name]
 
-    def advance(self, active: NDArray[np.bool_] | None = None) -> None:
+    def observation(self) -> NDArray[np.float32]:
+        """(n, k) float32 observations of the current signals (a new array)."""
+        return self.signals[self.task.observation_index].T.astype(np.float32)
+
+    def advance(self, active: NDArray[np.bool_] | None = None) -> tuple[NDArray[np.float32], int]:
         """One control period for every car (or those with ``active`` True), with
-        ``self.command`` held (set it first). Raises if a car's episode is already over."""
+        ``self.command`` held (set it first). Returns the new (n, k) float32 observations (a new
+        array; zeros for inactive cars) and how many cars' episodes ended (see ``flags``).
+        Raises if an active car's episode is already over."""
+        observation = np.empty((self.n, self._obs_width), dtype=np.float32)
+        index = self.step_index
+        if self.n == 1 and active is None:  # the single env's fast path
+            period = int(index[0])
+            if period >= self.task.n_steps:
+                raise RuntimeError("the episode is over: reset before advancing")
+            ended = advance_cars(self.state, self.command, self._all, self.road, period,
+                                 self.constants, self.signals, self.history,
+                                 self.task.observation_index, observation, self.returns,
+                                 self.flags, 0, 1)
+            index[0] = period + 1
+            return observation, ended
         mask = self._all if active is None else active
-        n_steps = self.task.n_steps
-        over = (self.step_index[0] >= n_steps and mask[0]) if self.n == 1 else \
-            np.any((self.step_index >= n_steps) & mask)
-        if over:  # the road samples end with the episode: never read past them
-            raise RuntimeError("a car's episode is over: reset it before advancing")
-        self.task.model.advance(self.state, self.command, mask, self.road_height, self.road_velocity,
-                                self.step_index, self.task.n_sub, self.task.sim_dt,
-                                self.signals, self.costs, self.finite)
+        if active is None and self._synchronous:  # the usual case: every car at the same time
+            groups = [(int(index[0]), mask)]
+        else:
+            periods = index[mask]
+            if periods.size == 0:
+                groups = []
+            elif periods.min() == periods.max():
+                groups = [(int(periods[0]), mask)]
+            else:
+                groups = [(int(p), mask & (index == p)) for p in np.unique(periods)]
+        if groups and groups[-1][0] >= self.task.n_steps:  # the road samples end with the episode
+            raise RuntimeError("a car had finished its episode: reset it before advancing")
+        if active is not None and not active.all():  # inactive cars report zeros
+            idle = ~active
+            observation[idle] = 0.0
+            self.returns[:, idle] = 0.0
+            self.flags[:, idle] = False
+        ended = 0
+        keep = None if active is None or len(groups) > 1 else self.signals.copy()
+        for period, cars in groups:
+            if len(groups) > 1:
+                keep = self.signals.copy()
+            ended += advance_batch(
+                self.state, self.command, cars, self.road, period, self.constants, self.signals,
+                self.history, self.task.observation_index, observation, self.returns, self.flags)
+            if keep is not None:  # the kernel rewrites some signal rows of every car: restore
+                idle = ~cars
+                self.signals[:, idle] = keep[:, idle]
+        if active is None:
+            index += 1
+        else:
+            index[mask] += 1
+            self._synchronous = bool(index.min() == index.max())
+        return observation, ended
 
     @property
     def time(self) -> NDArray[np.float64]:
@@ -226,20 +281,43 @@ class Simulation:
         return self.step_index * self.task.control_dt
 
 
-def check_commands(action: object, n: int, max_current: float) -> tuple[NDArray[np.float64], int]:
-    """Validate a batch of actions of shape (n, 1): float64 commands (n,) clipped to
-    [0, max_current] and how many were clipped. NaN/inf or a wrong shape raise ValueError."""
-    try:
-        array = np.asarray(action, dtype=np.float64)
-    except (TypeError, ValueError) as error:
-        raise ValueError(f"action must be numeric, got {action!r}") from error
-    if array.shape != (n, 1):
-        raise ValueError(f"action must have shape {(n, 1)}, got {array.shape}")
-    commands = array[:, 0]
-    if not np.all(np.isfinite(commands)):
-        raise ValueError(f"action must be finite (a current in A), got {commands}")
-    clipped = np.clip(commands, 0.0, max_current)
-    return clipped, int(np.count_nonzero(clipped != commands))
+@njit(cache=True)
+def _clip_into(actions: NDArray[np.floating], max_current: float, out: NDArray[np.float64],
+               clipped: NDArray[np.bool_]) -> int:
+    """out = actions[:, 0] clipped to [0, max_current], marking the clipped; returns the count
+    of non-finite actions (then out is incomplete)."""
+    bad = 0
+    for i in range(out.size):
+        value = float(actions[i, 0])
+        if not math.isfinite(value):
+            bad += 1
+        low = value < 0.0
+        high = value > max_current
+        clipped[i] = low or high
+        out[i] = 0.0 if low else (max_current if high else value)
+    return bad
+
+
+def check_commands(action: object, max_current: float, out: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Validate a batch of actions of shape (n, 1) with n = out.size and write the commands
+    [A], clipped to [0, max_current], into ``out``; returns the mask of clipped actions.
+    NaN/inf, a non-numeric dtype or a wrong shape raise ValueError (``out`` is then unchanged)."""
+    n = out.size
+    if not (isinstance(action, np.ndarray) and action.dtype.kind == "f"):
+        try:
+            action = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"actions must be numeric, got {action!r}") from error
+    if action.shape != (n, 1):
+        raise ValueError(f"actions must have shape {(n, 1)}, got {action.shape}")
+    commands = np.empty(n)
+    clipped = np.empty(n, dtype=np.bool_)
+    if _clip_into(action, float(max_current), commands, clipped):
+        rows = np.flatnonzero(~np.isfinite(action[:, 0]))
+        raise ValueError(f"actions must be finite (currents in A); sub-env(s) {rows[:10].tolist()} "
+                         f"got {action[rows[:10], 0].tolist()}")
+    out[:] = commands
+    return clipped
 
 
 def check_command(action: object, max_current: float) -> tuple[float, bool]:

@@ -15,12 +15,14 @@ from numpy.typing import NDArray
 from .damper import Damper, PolynomialMRDamper
 from .dynamics import COST_NAMES
 from .env import _INFO_INDEX, INFO_SIGNALS, NON_FINITE_REWARD, REWARD_TERM_KEYS, observation_space_for
-from .episode import EpisodeRecorder
+from .episode import batch_episode_metrics
 from .params import QuarterCarParams
 from .roads import Road, make_road
 from .simulation import DEFAULT_OBSERVATION, Simulation, SuspensionTask, check_commands
 
 __all__ = ["MRQuarterCarVectorEnv"]
+
+_INFO_ROWS = np.array(_INFO_INDEX, dtype=np.intp)
 
 
 class MRQuarterCarVectorEnv(VectorEnv):
@@ -81,8 +83,7 @@ class MRQuarterCarVectorEnv(VectorEnv):
         self.single_observation_space = observation_space_for(self.task)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self._sim = Simulation(self.task, self.num_envs)
-        self._recorder = EpisodeRecorder(self.task, self.num_envs)
+        self._sim = Simulation(self.task, self.num_envs, self.max_steps)
         self._rngs = [seeding.np_random()[0] for _ in range(self.num_envs)]
         self._clipped = np.zeros(self.num_envs, dtype=np.int64)
         self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
@@ -113,7 +114,6 @@ class MRQuarterCarVectorEnv(VectorEnv):
     def _reset_cars(self, cars: NDArray[np.intp]) -> None:
         for car in cars:
             self._sim.reset_car(int(car), self._rngs[car])
-            self._recorder.start(int(car))
             self._clipped[car] = 0
 
     def reset(self, *, seed: int | Sequence[int | None] | None = None,
@@ -134,19 +134,17 @@ class MRQuarterCarVectorEnv(VectorEnv):
         self._reset_cars(np.arange(self.num_envs))
         self._autoreset[:] = False
         self._started = True
-        return self._observation(), self._signal_info(self._every)
+        return self._sim.observation(), self._signal_info()
 
-    def _observation(self) -> NDArray[np.float32]:
-        return self._sim.signals[:, self.task.observation_index].astype(np.float32)
-
-    def _signal_info(self, mask: NDArray[np.bool_]) -> dict[str, Any]:
-        signals = self._sim.signals
-        mask = mask.copy()
+    def _signal_info(self) -> dict[str, Any]:
+        """The INFO_SIGNALS and time of every sub-env (new arrays; masks all True)."""
+        values = self._sim.signals.take(_INFO_ROWS, axis=0)  # a new (5, n) array: rows are views
+        mask = self._every.copy()
         info: dict[str, Any] = {}
-        for name, k in zip(INFO_SIGNALS, _INFO_INDEX):
-            info[name] = signals[:, k].copy()
+        for row, name in enumerate(INFO_SIGNALS):
+            info[name] = values[row]
             info[f"_{name}"] = mask
-        info["time"] = self._sim.time.astype(np.float64)
+        info["time"] = self._sim.step_index * self.task.control_dt
         info["_time"] = mask
         return info
 
@@ -154,42 +152,41 @@ class MRQuarterCarVectorEnv(VectorEnv):
                                                          NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
         if not self._started:
             raise RuntimeError("call reset() before step()")
-        commands, _ = check_commands(actions, self.num_envs, self.task.max_current)
         sim = self._sim
-        active = ~self._autoreset          # NEXT_STEP: sub-envs that ended last step only reset
-        clipped = (commands != np.asarray(actions, dtype=np.float64)[:, 0]) & active
+        clipped = check_commands(actions, self.task.max_current, sim.command)
+        restart = self._autoreset       # NEXT_STEP: sub-envs that ended last step only reset
+        active = ~restart
+        restarting = bool(restart.any())
+        if restarting:
+            clipped &= active
+            sim.command[restart] = 0.0
         self._clipped += clipped
-        sim.command[:] = np.where(active, commands, 0.0)
-        sim.advance(active)
-        self._recorder.record(sim.signals[active], sim.step_index[active], np.flatnonzero(active))
-        terms = -(sim.costs * self.task.weights)
-        rewards = terms.sum(axis=1)
-        terminated = ~sim.finite & active
-        truncated = (sim.step_index >= self.max_steps) & active & ~terminated
-        done = terminated | truncated
-        rewards[terminated] = NON_FINITE_REWARD
-        rewards[~active] = 0.0
-        observation = self._observation()
-        observation[terminated] = np.nan_to_num(observation[terminated], nan=0.0, posinf=0.0, neginf=0.0)
-        info = self._signal_info(self._every)
-        for k, key in enumerate(REWARD_TERM_KEYS):
-            info[key] = np.where(active, terms[:, k], 0.0)
+        observation, ended = sim.advance(active if restarting else None)
+        returns = sim.returns.copy()
+        rewards = returns[0]
+        terminated, truncated = sim.flags.copy()
+        info = self._signal_info()
+        for k, key in enumerate(REWARD_TERM_KEYS, start=1):
+            info[key] = returns[k]
             info[f"_{key}"] = active
         info["action_clipped"] = clipped
         info["_action_clipped"] = active
         info["clipped_actions"] = self._clipped.copy()
         info["_clipped_actions"] = active
-        if terminated.any():
-            info["non_finite_state"] = terminated.copy()
-            info["_non_finite_state"] = terminated.copy()
-        if done.any():
+        done = terminated | truncated if ended else np.zeros(self.num_envs, dtype=np.bool_)
+        if ended:
+            if terminated.any():
+                rewards[terminated] = NON_FINITE_REWARD
+                observation[terminated] = np.nan_to_num(observation[terminated], nan=0.0,
+                                                        posinf=0.0, neginf=0.0)
+                info["non_finite_state"] = terminated.copy()
+                info["_non_finite_state"] = terminated.copy()
             cars = np.flatnonzero(done)
-            metrics = self._recorder.batch_metrics(cars, sim.step_index[cars])
-            info["episode_metrics"] = self._spread(metrics, cars)
+            info["episode_metrics"] = self._spread(batch_episode_metrics(sim, cars), cars)
             info["_episode_metrics"] = done.copy()
         if self.autoreset_mode is AutoresetMode.SAME_STEP:
-            restart = done
-            if done.any():
+            restart, restarting = done, bool(ended)
+            if ended:
                 final_info = {key: (value.copy() if isinstance(value, np.ndarray) else value)
                               for key, value in info.items()}
                 info["final_obs"] = np.where(done[:, None], observation, 0.0).astype(np.float32)
@@ -197,14 +194,13 @@ class MRQuarterCarVectorEnv(VectorEnv):
                 info["final_info"] = final_info
                 info["_final_info"] = done.copy()
         else:
-            restart = ~active
             self._autoreset = done
-        cars = np.flatnonzero(restart)
-        if cars.size:
+        if restarting:
+            cars = np.flatnonzero(restart)
             self._reset_cars(cars)
-            observation[cars] = self._observation()[cars]
+            observation[cars] = self._sim.observation()[cars]
             for name, k in zip(INFO_SIGNALS, _INFO_INDEX):
-                info[name][cars] = sim.signals[cars, k]
+                info[name][cars] = sim.signals[k, cars]
             info["time"][cars] = 0.0
         return observation, rewards, terminated, truncated, info
 
