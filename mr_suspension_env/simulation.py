@@ -45,6 +45,21 @@ DEFAULT_REWARD_WEIGHTS: Mapping[str, float] = MappingProxyType(
     {"comfort": 1.0, "road_holding": 10.0, "working_space": 1.0, "effort": 0.1})
 
 
+class FrozenMapping(dict):
+    """A read-only dict (picklable, unlike ``types.MappingProxyType``)."""
+
+    def _read_only(self, *args: object, **kwargs: object) -> None:
+        raise TypeError("this mapping is read-only")
+
+    __setitem__ = __delitem__ = clear = pop = popitem = setdefault = update = _read_only  # type: ignore[assignment]
+
+    def __reduce__(self) -> tuple[type, tuple[dict]]:
+        return FrozenMapping, (dict(self),)
+
+    def __hash__(self) -> int:  # type: ignore[override]
+        return hash(tuple(sorted(self.items())))
+
+
 def _default_road() -> Road:
     return ISO8608("C", speed=20.0)
 
@@ -139,7 +154,7 @@ class SuspensionTask:
                 raise ValueError(f"unknown reward term(s) {unknown}; the terms are {list(COST_NAMES)}")
             for name, value in weights.items():
                 merged[name] = check_nonnegative(f"reward_weights[{name!r}]", value)
-        return MappingProxyType(merged)
+        return FrozenMapping(merged)
 
     @property
     def n_samples(self) -> int:

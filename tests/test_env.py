@@ -1,0 +1,274 @@
+"""MRQuarterCarEnv: Gymnasium and SB3 conventions, the info contract, determinism, bad input."""
+
+from __future__ import annotations
+
+import math
+import pickle
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import mr_suspension_env
+from mr_suspension_env import ISO8608, LinearDamper, PolynomialMRDamper, QuarterCarParams, Sine
+from mr_suspension_env.env import INFO_SIGNALS, NON_FINITE_REWARD, REWARD_TERM_KEYS, MRQuarterCarEnv
+from mr_suspension_env.render import FRAME_SHAPE
+from mr_suspension_env.simulation import DEFAULT_OBSERVATION, OBSERVABLE_SIGNALS
+
+
+def rollout(env: gym.Env, actions: np.ndarray, seed: int) -> tuple[np.ndarray, np.ndarray, list[dict]]:
+    obs, _ = env.reset(seed=seed)
+    observations, rewards, infos = [obs], [], []
+    for action in actions:
+        obs, reward, terminated, truncated, info = env.step(action)
+        observations.append(obs)
+        rewards.append(reward)
+        infos.append(info)
+        if terminated or truncated:
+            break
+    return np.array(observations), np.array(rewards), infos
+
+
+def test_make_without_prior_import_in_a_fresh_interpreter() -> None:
+    code = ("import gymnasium as gym; env = gym.make('mr_suspension_env:MRQuarterCar-v0'); "
+            "obs, info = env.reset(seed=0); print(type(env.unwrapped).__name__, obs.shape)")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert "MRQuarterCarEnv (6,)" in result.stdout
+
+
+def test_registration() -> None:
+    spec = gym.spec("MRQuarterCar-v0")
+    assert spec.max_episode_steps == mr_suspension_env.DEFAULT_MAX_EPISODE_STEPS == 2000
+    assert spec.vector_entry_point == "mr_suspension_env.vector_env:MRQuarterCarVectorEnv"
+    env = gym.make("MRQuarterCar-v0")
+    assert isinstance(env.unwrapped, MRQuarterCarEnv)
+    assert env.unwrapped.max_steps == 2000  # 10 s / 5 ms, matching the TimeLimit
+
+
+def test_gymnasium_check_env_with_render() -> None:
+    env = MRQuarterCarEnv(render_mode="rgb_array")
+    check_env(env)  # includes determinism, fresh arrays and the render check
+
+
+def test_sb3_check_env() -> None:
+    sb3_env_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    sb3_env_checker.check_env(MRQuarterCarEnv(), warn=True)
+
+
+def test_render_frame() -> None:
+    env = MRQuarterCarEnv(render_mode="rgb_array")
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == FRAME_SHAPE and frame.dtype == np.uint8
+    assert len(np.unique(frame.reshape(-1, 3), axis=0)) >= 4  # sky, road, body, wheel at least
+    assert MRQuarterCarEnv().render() is None  # no render mode: nothing
+
+
+def test_spaces_and_observation_names() -> None:
+    env = MRQuarterCarEnv()
+    assert env.action_space == gym.spaces.Box(0.0, 3.0, (1,), np.float32)
+    assert env.observation_names == DEFAULT_OBSERVATION
+    assert env.observation_space.shape == (len(DEFAULT_OBSERVATION),)
+    assert env.observation_space.dtype == np.float32
+    k = env.observation_names.index("current")
+    assert env.observation_space.low[k] == 0.0 and env.observation_space.high[k] == 3.0
+
+
+def test_custom_observation_and_its_values() -> None:
+    names = ("tire_deflection", "road_height", "body_pos", "wheel_pos", "deflection")
+    env = MRQuarterCarEnv(observation=names)
+    env.reset(seed=3)
+    obs, *_ = env.step(np.array([1.0], np.float32))
+    values = dict(zip(env.observation_names, obs.astype(float)))
+    assert values["deflection"] == pytest.approx(values["body_pos"] - values["wheel_pos"], abs=1e-6)
+    assert values["tire_deflection"] == pytest.approx(values["wheel_pos"] - values["road_height"], abs=1e-6)
+
+
+@pytest.mark.parametrize("bad", [("nonsense",), ("deflection", "deflection"), (), "deflection"])
+def test_bad_observation_raises(bad) -> None:
+    with pytest.raises((ValueError, TypeError)):
+        MRQuarterCarEnv(observation=bad)
+
+
+def test_every_observable_signal_can_be_observed() -> None:
+    env = MRQuarterCarEnv(observation=OBSERVABLE_SIGNALS)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (len(OBSERVABLE_SIGNALS),)
+
+
+def test_info_contract_and_reward_terms_sum_exactly() -> None:
+    env = MRQuarterCarEnv()
+    env.reset(seed=1)
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        obs, reward, terminated, truncated, info = env.step(rng.uniform(0, 3, 1).astype(np.float32))
+        for key in (*INFO_SIGNALS, *REWARD_TERM_KEYS, "time", "action_clipped", "clipped_actions"):
+            assert key in info
+        assert type(reward) is float and type(terminated) is bool and type(truncated) is bool
+        terms = [info[key] for key in REWARD_TERM_KEYS]
+        assert reward == terms[0] + terms[1] + terms[2] + terms[3]  # exactly, in this order
+        assert all(t <= 0.0 for t in terms)
+        values = dict(zip(env.observation_names, obs))
+        assert info["body_acc"] == pytest.approx(float(values["body_acc"]), rel=1e-6)
+        assert info["current"] == pytest.approx(float(values["current"]), rel=1e-6)
+
+
+def test_reward_terms_follow_their_definitions_on_a_quasi_static_step() -> None:
+    # One physics step per control period, so the period average is the end value.
+    weights = {"comfort": 2.0, "road_holding": 3.0, "working_space": 5.0, "effort": 7.0}
+    env = MRQuarterCarEnv(sim_dt=0.001, control_dt=0.001, reward_weights=weights)
+    env.reset(seed=2)
+    _, _, _, _, info = env.step(np.array([1.5], np.float32))
+    p = env.params
+    assert info["reward_comfort"] == pytest.approx(-2.0 * info["body_acc"] ** 2, rel=1e-12)
+    assert info["reward_road_holding"] == pytest.approx(-3.0 * (info["tire_force"] / p.static_load) ** 2, rel=1e-12)
+    assert info["reward_working_space"] == pytest.approx(-5.0 * (info["deflection"] / p.stroke) ** 2, rel=1e-12)
+    assert info["reward_effort"] == pytest.approx(-7.0 * (1.5 / 3.0) ** 2, rel=1e-12)
+
+
+@pytest.mark.parametrize("weights, error", [({"comfrot": 1.0}, ValueError), ({"effort": -1.0}, ValueError),
+                                            ({"effort": math.nan}, ValueError), ([1, 2], TypeError)])
+def test_bad_reward_weights_raise(weights, error) -> None:
+    with pytest.raises(error):
+        MRQuarterCarEnv(reward_weights=weights)
+
+
+def test_determinism_same_seed_identical_different_seed_different() -> None:
+    actions = np.random.default_rng(5).uniform(0, 3, (300, 1)).astype(np.float32)
+    obs_a, rew_a, _ = rollout(MRQuarterCarEnv(), actions, seed=11)
+    obs_b, rew_b, _ = rollout(MRQuarterCarEnv(), actions, seed=11)
+    obs_c, rew_c, infos_c = rollout(MRQuarterCarEnv(), actions, seed=12)
+    np.testing.assert_array_equal(obs_a, obs_b)
+    np.testing.assert_array_equal(rew_a, rew_b)
+    assert not np.allclose(obs_a, obs_c)
+
+
+def test_new_road_realisation_on_every_reset() -> None:
+    env = MRQuarterCarEnv(observation=("road_height",))
+    env.reset(seed=0)
+    first = [env.step(np.array([0.0], np.float32))[0][0] for _ in range(20)]
+    env.reset()
+    second = [env.step(np.array([0.0], np.float32))[0][0] for _ in range(20)]
+    assert not np.allclose(first, second)
+
+
+def test_truncation_at_duration_and_episode_metrics() -> None:
+    env = MRQuarterCarEnv(duration=1.0)
+    _, rewards, infos = rollout(env, np.zeros((1000, 1), np.float32), seed=0)
+    assert len(rewards) == 200  # 1 s at 5 ms
+    assert infos[-1]["time"] == pytest.approx(1.0)
+    metrics = infos[-1]["episode_metrics"]
+    acc = np.array([info["body_acc"] for info in infos])
+    assert metrics["body_acc_rms"] == pytest.approx(float(np.sqrt(np.mean(acc ** 2))), rel=1e-12)
+    assert metrics["duration"] == pytest.approx(1.0)
+    assert "episode_metrics" not in infos[-2]
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros(1, np.float32))
+
+
+def test_termination_only_on_non_finite_state() -> None:
+    # RK4 is unstable for the wheel hop (about 72 rad/s) at a 50 ms step: the state blows up.
+    env = MRQuarterCarEnv(sim_dt=0.05, control_dt=0.05, duration=50.0, damper=LinearDamper(10.0))
+    env.reset(seed=0)
+    for _ in range(1000):
+        obs, reward, terminated, truncated, info = env.step(np.zeros(1, np.float32))
+        if terminated:
+            break
+    assert terminated and not truncated and info["non_finite_state"] is True
+    assert reward == NON_FINITE_REWARD and np.all(np.isfinite(obs))
+
+
+def test_action_clipping_is_counted() -> None:
+    env = MRQuarterCarEnv()
+    env.reset(seed=0)
+    *_, info = env.step(np.array([5.0], np.float32))
+    assert info["action_clipped"] is True and info["clipped_actions"] == 1 and info["current"] == 3.0
+    *_, info = env.step(np.array([-1.0], np.float32))
+    assert info["clipped_actions"] == 2 and info["current"] == 0.0
+    *_, info = env.step(np.array([1.0], np.float32))
+    assert info["action_clipped"] is False and info["clipped_actions"] == 2
+
+
+@pytest.mark.parametrize("action", [np.array([np.nan], np.float32), np.array([np.inf]), np.zeros(2),
+                                    np.zeros((1, 1)), "one", [None]])
+def test_bad_actions_raise(action) -> None:
+    env = MRQuarterCarEnv()
+    env.reset(seed=0)
+    with pytest.raises(ValueError):
+        env.step(action)
+
+
+def test_step_before_reset_raises() -> None:
+    with pytest.raises(RuntimeError, match="reset"):
+        MRQuarterCarEnv().step(np.zeros(1, np.float32))
+
+
+def test_unknown_keyword_raises() -> None:
+    with pytest.raises(TypeError):
+        MRQuarterCarEnv(dampr=LinearDamper(1000.0))
+    with pytest.raises(TypeError):
+        gym.make("MRQuarterCar-v0", contrl_dt=0.01)
+    with pytest.raises(TypeError):
+        MRQuarterCarEnv(LinearDamper(1000.0))  # keyword-only
+
+
+@pytest.mark.parametrize("kwargs, error", [
+    ({"control_dt": 0.005, "sim_dt": 0.002}, ValueError),   # not a whole multiple
+    ({"duration": 1.0025}, ValueError),                       # not a whole number of periods
+    ({"sim_dt": 0.0}, ValueError),
+    ({"sim_dt": math.nan}, ValueError),
+    ({"road": "iso-Z"}, ValueError),
+    ({"road": 3.0}, TypeError),
+    ({"params": {"sprung_mass": 300.0}}, TypeError),
+    ({"damper": "linear"}, TypeError),
+    ({"render_mode": "human"}, ValueError),
+])
+def test_invalid_arguments_raise(kwargs, error) -> None:
+    with pytest.raises(error):
+        MRQuarterCarEnv(**kwargs)
+
+
+def test_reset_options() -> None:
+    env = MRQuarterCarEnv(observation=("road_height",))
+    obs, _ = env.reset(seed=0, options={"road": Sine(0.01, 1.0)})
+    obs, *_ = env.step(np.zeros(1, np.float32))
+    assert float(obs[0]) == pytest.approx(0.01 * math.sin(2 * math.pi * 0.005), rel=1e-6)
+    with pytest.raises(ValueError, match="option"):
+        env.reset(options={"roads": None})
+
+
+def test_pickle_round_trip_continues_identically() -> None:
+    env = MRQuarterCarEnv(road=ISO8608("D", 15.0), damper=PolynomialMRDamper(time_constant=0.012))
+    env.reset(seed=4)
+    for _ in range(10):
+        env.step(np.array([2.0], np.float32))
+    clone = pickle.loads(pickle.dumps(env))
+    for _ in range(30):
+        a = env.step(np.array([1.0], np.float32))
+        b = clone.step(np.array([1.0], np.float32))
+        np.testing.assert_array_equal(a[0], b[0])
+        assert a[1] == b[1]
+
+
+def test_params_reach_the_plant() -> None:
+    """A heavier body changes the response: the parameters are not ignored."""
+    actions = np.ones((100, 1), np.float32)
+    light, _, _ = rollout(MRQuarterCarEnv(), actions, seed=0)
+    heavy, _, _ = rollout(MRQuarterCarEnv(params=QuarterCarParams(sprung_mass=450.0)), actions, seed=0)
+    assert not np.allclose(light, heavy)
+
+
+def test_make_helper_matches_time_limit() -> None:
+    env = mr_suspension_env.make(control_dt=0.001, duration=2.0)
+    env.reset(seed=0)
+    steps = 0
+    while True:
+        steps += 1
+        *_, terminated, truncated, _ = env.step(np.zeros(1, np.float32))
+        if terminated or truncated:
+            break
+    assert steps == 2000
