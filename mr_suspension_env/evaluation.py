@@ -102,6 +102,7 @@ class EvaluationResult:
     cases: tuple[str, ...]
     seeds: NDArray[np.int64]                      # (n_cases, n_seeds)
     metrics: dict[str, NDArray[Any]]
+    control_dt: float                             # sample interval of the records [s]
     records: dict[str, NDArray[np.float64]] = field(default_factory=dict)  # (steps, n_cases, n_seeds)
 
 
@@ -157,7 +158,7 @@ def evaluate_policy_on_suite(make_policy: Callable[[Any], Policy], *, name: str,
                if not key.startswith("_")}
     records = {key: np.array(values).reshape(-1, *shape) for key, values in kept.items()}
     env.close()
-    return EvaluationResult(name, tuple(names), seeds, metrics, records)
+    return EvaluationResult(name, tuple(names), seeds, metrics, env.control_dt, records)
 
 
 def summarise(values: NDArray[np.float64], confidence: float = 0.95) -> tuple[float, float]:

@@ -1,0 +1,262 @@
+"""Compare every policy on a suite of roads with standard ride and handling metrics.
+
+Every policy drives the same road realisations (one evaluation seed per road and seed index,
+disjoint from the tuning and training seeds); each (policy, road) is run for several seeds and
+reported as the mean with a 95 % Student-t confidence interval. All runs of a policy go through
+one native vector env. Outputs (``--out``, default ``results/compare``), written atomically:
+``table.md`` (also printed), ``results.csv`` (every metric, mean and CI per policy and road),
+``results.json`` (the same plus the per-seed values and the run's configuration), and PNG plots
+(metrics relative to passive 0 A per road, time histories over the 50 mm bump, body-acceleration
+PSDs on ISO class C at 72 km/h) when matplotlib is installed.
+
+    mr-compare-policies [--quick] [--roads iso-C-72 bump-50mm] [--policies skyhook passive-0A]
+                        [--seeds 5] [--duration 10] [--out results/compare]
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import math
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mr_suspension_env.evaluation import (QUICK_SUITE, ROAD_SUITE, EvaluationResult,
+                                          evaluate_policy_on_suite, summarise)
+from mr_suspension_env.metrics import EPISODE_METRIC_UNITS
+
+from .reporting import markdown_table, provenance, write_atomic, write_csv, write_json
+
+#: Observation of the benchmark env: what every shipped policy needs (controllers look their
+#: signals up by name, so a superset is fine).
+BENCHMARK_OBSERVATION = ("deflection", "deflection_rate", "body_vel", "body_acc", "wheel_vel",
+                         "current", "tire_deflection")
+DEFAULT_AGENT = Path(__file__).resolve().parent.parent / "agents" / "sac_default"
+REFERENCE = "passive-0A"
+TABLE_METRICS = ("body_acc_wk_rms", "body_acc_rms", "vdv", "dlc", "deflection_rms", "current_mean")
+
+
+def policy_factories(agent: Path | None = DEFAULT_AGENT) -> dict[str, Callable[[Any], Any]]:
+    """name -> factory(env) of every policy of the benchmark (the SB3 agent if its files exist)."""
+    import controllers as c
+
+    factories: dict[str, Callable[[Any], Any]] = {
+        "passive-0A": lambda env: c.PassiveController(env, current=0.0),
+        "passive-1A": lambda env: c.PassiveController(env, current=1.0),
+        "passive-3A": lambda env: c.PassiveController(env, current=3.0),
+        "skyhook": lambda env: c.SkyhookController(env),
+        "skyhook-paper": lambda env: c.SkyhookController(env, c_sky=c.PAPER_C_SKY),
+        "skyhook-on-off": lambda env: c.SkyhookController(env, mode="on_off"),
+        "groundhook": lambda env: c.GroundhookController(env),
+        "hybrid": lambda env: c.HybridController(env),
+        "add": lambda env: c.ADDController(env),
+        "sh-add": lambda env: c.SHADDController(env),
+        "clipped-lqr": lambda env: c.ClippedLQRController(env),
+        "sensitivity": lambda env: c.SensitivityController(env),
+        "sensitivity-paper": lambda env: c.SensitivityController(env, mu1=c.PAPER_MU1, mu2=c.PAPER_MU2),
+    }
+    if agent is not None and (Path(agent) / "model.zip").exists() and hasattr(c, "SB3AgentPolicy"):
+        factories["sac-agent"] = lambda env: c.SB3AgentPolicy(env, path=Path(agent))
+    return factories
+
+
+def _progress(items: Sequence[str], enabled: bool):
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover - tqdm is a core dependency
+        return items
+    return tqdm(items, desc="policies", unit="policy", disable=not enabled)
+
+
+def run(policies: Sequence[str], roads: Sequence[str], n_seeds: int, duration: float,
+        progress: bool = True, agent: Path | None = DEFAULT_AGENT) -> dict[str, EvaluationResult]:
+    """Evaluate ``policies`` on ``roads`` (names of ROAD_SUITE); results by policy."""
+    factories = policy_factories(agent)
+    unknown = sorted(set(policies) - set(factories))
+    if unknown:
+        raise SystemExit(f"unknown policy {unknown}; choose from {sorted(factories)}")
+    suite = {case.name: (i, case) for i, case in enumerate(ROAD_SUITE)}
+    unknown = sorted(set(roads) - set(suite))
+    if unknown:
+        raise SystemExit(f"unknown road {unknown}; choose from {list(suite)}")
+    cases = [suite[name][1] for name in roads]
+    indices = [suite[name][0] for name in roads]
+    env_kwargs = {"duration": duration, "observation": BENCHMARK_OBSERVATION}
+    record = ("body_acc", "deflection", "tire_force", "current", "road_height")
+    results = {}
+    for name in _progress(list(policies), progress):
+        results[name] = evaluate_policy_on_suite(factories[name], name=name, cases=cases, n_seeds=n_seeds,
+                                                 env_kwargs=env_kwargs, case_indices=indices,
+                                                 record=record)
+    return results
+
+
+def _rows(results: dict[str, EvaluationResult]):
+    """(policy, road, metric, mean, ci_half_width, relative_to_reference) for every numeric metric."""
+    reference = results.get(REFERENCE)
+    for name, result in results.items():
+        for metric, values in result.metrics.items():
+            if metric == "comfort_class":
+                continue
+            values = values.astype(np.float64)
+            for c, road in enumerate(result.cases):
+                mean, half = summarise(values[c])
+                relative = math.nan
+                if reference is not None:
+                    ref_mean = float(reference.metrics[metric][c].astype(np.float64).mean())
+                    relative = mean / ref_mean if ref_mean != 0 else math.nan
+                yield name, road, metric, mean, half, relative
+
+
+def _fmt(mean: float, half: float) -> str:
+    return f"{mean:.3g} ± {half:.2g}"
+
+
+def table(results: dict[str, EvaluationResult]) -> str:
+    """Markdown: a_w per road (mean ± 95 % CI) and a summary relative to passive 0 A."""
+    names = list(results)
+    cases = next(iter(results.values())).cases
+    lines = ["### Wk-weighted RMS body acceleration a_w [m/s^2] (mean ± 95 % CI over seeds)\n"]
+    header = ["road", *names]
+    rows = []
+    for c, road in enumerate(cases):
+        row = [road]
+        for name in names:
+            mean, half = summarise(results[name].metrics["body_acc_wk_rms"][c].astype(np.float64))
+            row.append(_fmt(mean, half))
+        rows.append(row)
+    lines.append(markdown_table(header, rows))
+    if REFERENCE in results:
+        lines.append(f"\n### Mean over roads of each metric relative to {REFERENCE} (< 1 is better)\n")
+        header = ["policy", *TABLE_METRICS]
+        rows = []
+        ref = results[REFERENCE]
+        for name in names:
+            row = [name]
+            for metric in TABLE_METRICS:
+                num = results[name].metrics[metric].astype(np.float64).mean(axis=1)
+                den = ref.metrics[metric].astype(np.float64).mean(axis=1)
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    ratio = np.where(den != 0, num / den, np.nan)
+                row.append(f"{np.nanmean(ratio):.3f}" if np.isfinite(ratio).any() else "n/a")
+            rows.append(row)
+        lines.append(markdown_table(header, rows))
+    return "".join(lines)
+
+
+def write_outputs(results: dict[str, EvaluationResult], out: Path, config: dict[str, Any]) -> str:
+    out.mkdir(parents=True, exist_ok=True)
+    rows = list(_rows(results))
+    write_csv(out / "results.csv", ["policy", "road", "metric", "mean", "ci95_half_width",
+                                    f"relative_to_{REFERENCE}"], rows)
+    payload = {
+        "config": provenance(config),
+        "metric_units": EPISODE_METRIC_UNITS,
+        "policies": {name: {"cases": list(r.cases), "seeds": r.seeds.tolist(),
+                            "metrics": {k: v.tolist() for k, v in r.metrics.items()}}
+                     for name, r in results.items()},
+        "summary": [dict(zip(("policy", "road", "metric", "mean", "ci95_half_width", "relative"), row))
+                    for row in rows],
+    }
+    write_json(out / "results.json", payload)
+    text = table(results)
+    write_atomic(out / "table.md", text)
+    _plots(results, out)
+    return text
+
+
+def _plots(results: dict[str, EvaluationResult], out: Path) -> None:
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return
+    from scipy.signal import welch
+
+    names = list(results)
+    cases = list(next(iter(results.values())).cases)
+
+    def save(fig, name: str) -> None:
+        buffer = io.BytesIO()
+        fig.savefig(buffer, format="png", dpi=110, metadata={"Software": None})
+        plt.close(fig)
+        write_atomic(out / name, buffer.getvalue())
+
+    if REFERENCE in results:
+        fig, axes = plt.subplots(3, 1, figsize=(11, 9), sharex=True)
+        for ax, metric in zip(axes, ("body_acc_wk_rms", "dlc", "deflection_rms")):
+            ref = results[REFERENCE].metrics[metric].astype(np.float64).mean(axis=1)
+            for name in names:
+                ax.plot(cases, results[name].metrics[metric].astype(np.float64).mean(axis=1) / ref,
+                        marker="o", label=name)
+            ax.axhline(1.0, color="k", lw=0.8)
+            ax.set_ylabel(f"{metric} / {REFERENCE}")
+        axes[-1].tick_params(axis="x", rotation=60)
+        axes[0].legend(ncol=4, fontsize=7)
+        fig.tight_layout()
+        save(fig, "relative_to_passive.png")
+    if "bump-50mm" in cases:
+        c = cases.index("bump-50mm")
+        fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
+        for name in names:
+            rec = results[name].records
+            steps = rec["body_acc"].shape[0]
+            t = np.arange(1, steps + 1) * results[name].control_dt
+            window = (t > 0.5) & (t < 3.0)
+            for ax, key, unit in zip(axes, ("body_acc", "deflection", "tire_force", "current"),
+                                     ("m/s^2", "m", "N", "A")):
+                ax.plot(t[window], rec[key][window, c, 0], label=name, lw=1)
+                ax.set_ylabel(f"{key} [{unit}]")
+        axes[-1].set_xlabel("time [s]")
+        axes[0].legend(ncol=4, fontsize=7)
+        fig.tight_layout()
+        save(fig, "bump_time_histories.png")
+    if "iso-C-72" in cases:
+        c = cases.index("iso-C-72")
+        fig, ax = plt.subplots(figsize=(8, 5))
+        for name in names:
+            acc = results[name].records["body_acc"][:, c, :]
+            fs = 1.0 / results[name].control_dt
+            f, p = welch(acc.T, fs=fs, nperseg=min(512, acc.shape[0]))
+            ax.loglog(f[1:], p.mean(axis=0)[1:], label=name, lw=1)
+        ax.set_xlabel("frequency [Hz]")
+        ax.set_ylabel("body acceleration PSD [(m/s^2)^2/Hz]")
+        ax.legend(ncol=3, fontsize=7)
+        fig.tight_layout()
+        save(fig, "body_acc_psd.png")
+
+
+def main(argv: Sequence[str] | None = None) -> dict[str, EvaluationResult]:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true", help="smoke run: 2 roads, 2 seeds, 4 policies")
+    parser.add_argument("--roads", nargs="+", help="road names (default: the whole suite)")
+    parser.add_argument("--policies", nargs="+", help="policy names (default: all)")
+    parser.add_argument("--seeds", type=int, default=None, help="seeds per road (default 5, quick 2)")
+    parser.add_argument("--duration", type=float, default=10.0, help="episode length [s] (default 10)")
+    parser.add_argument("--out", type=Path, default=Path("results/compare"), help="output folder")
+    parser.add_argument("--agent", type=Path, default=DEFAULT_AGENT, help="folder of the SB3 agent")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+    roads = args.roads or [case.name for case in (QUICK_SUITE if args.quick else ROAD_SUITE)]
+    all_policies = list(policy_factories(args.agent))
+    policies = args.policies or (["passive-0A", "passive-3A", "skyhook", "sensitivity"] if args.quick
+                                 else all_policies)
+    n_seeds = args.seeds or (2 if args.quick else 5)
+    start = time.perf_counter()
+    results = run(policies, roads, n_seeds, args.duration, progress=not args.no_progress, agent=args.agent)
+    config = {"roads": roads, "policies": policies, "seeds_per_road": n_seeds, "duration": args.duration,
+              "quick": args.quick, "observation": list(BENCHMARK_OBSERVATION)}
+    text = write_outputs(results, args.out, config)
+    print(text)
+    print(f"{len(policies)} policies x {len(roads)} roads x {n_seeds} seeds in "
+          f"{time.perf_counter() - start:.1f} s; files in {args.out}/")
+    return results
+
+
+if __name__ == "__main__":
+    main()
