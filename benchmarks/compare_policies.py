@@ -231,7 +231,13 @@ def _plots(results: dict[str, EvaluationResult], out: Path) -> None:
         save(fig, "body_acc_psd.png")
 
 
-def main(argv: Sequence[str] | None = None) -> dict[str, EvaluationResult]:
+def main(argv: Sequence[str] | None = None) -> None:
+    """The ``mr-compare-policies`` command (see the module docstring)."""
+    cli(argv)
+
+
+def cli(argv: Sequence[str] | None = None) -> dict[str, EvaluationResult]:
+    """Parse ``argv``, run, write the outputs; return the results by policy."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="smoke run: 2 roads, 2 seeds, 4 policies")
     parser.add_argument("--roads", nargs="+", help="road names (default: the whole suite)")
