@@ -1,0 +1,56 @@
+"""Semi-active suspension controllers for ``MRQuarterCar-v0``, with Stable-Baselines3's policy API.
+
+Every controller is built from an env, ``Law(env, *, gains...)``, reads the env's public
+description once (``env.unwrapped``: observation names, control period, damper model, nominal
+params) and answers ``predict(observation, state=None, episode_start=None, deterministic=True)``
+with the damper current [A], so ``stable_baselines3.common.evaluation.evaluate_policy`` runs it
+unchanged. See ``controllers.base`` for the contract.
+
+Laws: ``PassiveController`` (constant current), ``SkyhookController`` (eq. 28),
+``SensitivityController`` (the paper's eqs. 4-15), and beyond the paper ``GroundhookController``,
+``HybridController``, ``ADDController``, ``SHADDController``, ``ClippedLQRController``.
+``sensitivity_closed_loop_jacobian`` checks the stability claim of eq. (27).
+"""
+
+from __future__ import annotations
+
+from .add import ADDController
+from .base import Controller, EnvDescription, check_gain, describe_env
+from .groundhook import DEFAULT_GROUNDHOOK_C_GND, GroundhookController
+from .hybrid import DEFAULT_HYBRID_ALPHA, DEFAULT_HYBRID_GAIN, HybridController
+from .lqr import DEFAULT_LQR_WEIGHTS, ClippedLQRController, LQRDesign, lqr_design
+from .passive import DEFAULT_PASSIVE_CURRENT, PassiveController
+from .sensitivity import (
+    DEFAULT_SENSITIVITY_LEAK,
+    DEFAULT_SENSITIVITY_MU1,
+    DEFAULT_SENSITIVITY_MU2,
+    PAPER_SENSITIVITY_MU1,
+    PAPER_SENSITIVITY_MU2,
+    ClosedLoopLinearisation,
+    SensitivityController,
+    sensitivity_closed_loop_jacobian,
+    sensitivity_closed_loop_rhs,
+    sensitivity_equilibrium,
+    sensitivity_step,
+)
+from .sh_add import DEFAULT_SH_ADD_ALPHA, SHADDController
+from .skyhook import DEFAULT_SKYHOOK_C_SKY, PAPER_SKYHOOK_C_SKY, SkyhookController
+
+__all__ = [
+    "Controller", "EnvDescription", "describe_env", "check_gain",
+    "PassiveController", "SkyhookController", "SensitivityController",
+    "GroundhookController", "HybridController", "ADDController", "SHADDController",
+    "ClippedLQRController", "LQRDesign", "lqr_design",
+    "sensitivity_step", "sensitivity_closed_loop_rhs", "sensitivity_equilibrium",
+    "sensitivity_closed_loop_jacobian", "ClosedLoopLinearisation",
+    "DEFAULT_PASSIVE_CURRENT", "PAPER_SKYHOOK_C_SKY", "DEFAULT_SKYHOOK_C_SKY",
+    "PAPER_SENSITIVITY_MU1", "PAPER_SENSITIVITY_MU2", "DEFAULT_SENSITIVITY_MU1",
+    "DEFAULT_SENSITIVITY_MU2", "DEFAULT_SENSITIVITY_LEAK", "DEFAULT_GROUNDHOOK_C_GND",
+    "DEFAULT_HYBRID_GAIN", "DEFAULT_HYBRID_ALPHA", "DEFAULT_SH_ADD_ALPHA", "DEFAULT_LQR_WEIGHTS",
+]
+
+#: Every controller class, by name.
+CONTROLLERS = {cls.__name__: cls for cls in (
+    PassiveController, SkyhookController, SensitivityController, GroundhookController,
+    HybridController, ADDController, SHADDController, ClippedLQRController)}
+__all__.append("CONTROLLERS")

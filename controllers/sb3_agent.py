@@ -1,0 +1,192 @@
+"""SB3AgentPolicy: a trained Stable-Baselines3 agent with the controllers' ``predict`` API.
+
+An agent folder (written by ``mr-train-agent``; the shipped one is ``agents/sac_default``)
+holds three files:
+
+* ``model.zip``: the SB3 model (SAC, TD3 or PPO), trained to act in [-1, 1];
+* ``vecnormalize.pkl``: the ``VecNormalize`` wrapper of the training env, whose observation
+  statistics (``obs_rms``, ``clip_obs``, ``epsilon``) belong to the model;
+* ``observation_names.json``: ``{"observation_names": [...], "algo": "sac", ...}``, the signals
+  the model was trained on, in order.
+
+The policy picks those signals by name from the env's observation
+(``env.unwrapped.observation_names``; the env may observe more, or in another order),
+normalises them as ``VecNormalize`` does at evaluation time (``training=False``,
+``norm_reward=False``): ``clip((obs - mean) / sqrt(var + epsilon), -clip_obs, clip_obs)``,
+asks the model for an action a in [-1, 1] and returns the current
+``I = (a + 1) / 2 * max_current`` [A] (the mapping of ``benchmarks.sb3_vec_env``).
+
+**Security: SB3 model zips and VecNormalize pickles unpickle Python objects when loaded, which
+can run arbitrary code. Load only agent folders you trust** (such as the shipped one).
+
+``predict(observation, state=None, episode_start=None, deterministic=True) -> (action, state)``
+follows the controllers' contract: (obs_dim,) -> (1,), (n, obs_dim) -> (n, 1), float32 currents
+in [0, max_current]; ``state`` is returned unchanged (the MLP agents are stateless);
+``deterministic=False`` samples from a stochastic policy; non-finite observations or a wrong
+shape raise ``ValueError``. So ``evaluate_policy(SB3AgentPolicy(env), env)`` of SB3 and
+``evaluate_policy_on_suite(lambda env: SB3AgentPolicy(env), ...)`` both work, on envs whose
+actions are currents in A (``MRQuarterCar-v0`` and its vector env, not the [-1, 1] adapter).
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["SB3AgentPolicy", "DEFAULT_AGENT_DIR", "AGENT_FILES", "observation_names_of"]
+
+#: The shipped agent (a folder beside this package in the source tree).
+DEFAULT_AGENT_DIR = Path(__file__).resolve().parent.parent / "agents" / "sac_default"
+#: File names inside an agent folder.
+AGENT_FILES = {"model": "model.zip", "vecnormalize": "vecnormalize.pkl",
+               "observation_names": "observation_names.json"}
+
+
+def observation_names_of(env: Any) -> tuple[str, ...]:
+    """``observation_names`` of a Gymnasium env or vector env (through ``unwrapped``), an SB3
+    ``VecEnv`` (``get_attr``), or any object that has the attribute."""
+    base = getattr(env, "unwrapped", env)
+    for candidate in (base, env):
+        names = getattr(candidate, "observation_names", None)
+        if names is not None:
+            return tuple(names)
+    get_attr = getattr(env, "get_attr", None)
+    if callable(get_attr):
+        try:
+            return tuple(get_attr("observation_names", indices=[0])[0])
+        except AttributeError:
+            pass
+    raise TypeError(f"cannot read observation_names from {type(env).__name__}: pass an MRQuarterCar env "
+                    "(wrapped or not, single or vector) or an SB3 VecEnv of them")
+
+
+def _max_current_of(env: Any) -> float:
+    base = getattr(env, "unwrapped", env)
+    for candidate in (base, env):
+        damper = getattr(candidate, "damper", None)
+        if damper is not None:
+            return float(damper.max_current)
+    get_attr = getattr(env, "get_attr", None)
+    if callable(get_attr):
+        return float(get_attr("damper", indices=[0])[0].max_current)
+    raise TypeError(f"cannot read the damper (max_current) from {type(env).__name__}")
+
+
+class SB3AgentPolicy:
+    """A trained SB3 agent as a policy over the env's named observations (module docstring).
+
+    Parameters
+    ----------
+    env
+        The env it will act in (read once: ``observation_names`` and ``damper.max_current``).
+    path : str or Path
+        The agent folder, or its ``model.zip`` (the two other files beside it). Default: the
+        shipped agent ``agents/sac_default``. Load only files you trust (they are unpickled).
+    device : str
+        Torch device for the model (default ``"cpu"``).
+
+    Raises
+    ------
+    FileNotFoundError
+        If a file of the agent is missing.
+    ValueError
+        If the env does not observe a signal the agent was trained on.
+    """
+
+    def __init__(self, env: Any, *, path: str | Path = DEFAULT_AGENT_DIR, device: str = "cpu") -> None:
+        path = Path(path)
+        folder = path.parent if path.suffix == ".zip" else path
+        model_path = path if path.suffix == ".zip" else folder / AGENT_FILES["model"]
+        stats_path = folder / AGENT_FILES["vecnormalize"]
+        names_path = folder / AGENT_FILES["observation_names"]
+        for needed in (model_path, stats_path, names_path):
+            if not needed.is_file():
+                raise FileNotFoundError(f"agent file {needed} not found (an agent folder holds "
+                                        f"{', '.join(AGENT_FILES.values())})")
+        meta = json.loads(names_path.read_text(encoding="utf-8"))
+        self.path = folder
+        self.algo: str = str(meta.get("algo", "sac")).lower()
+        self.trained_observation_names: tuple[str, ...] = tuple(meta["observation_names"])
+        self.observation_names = observation_names_of(env)
+        self.obs_dim = len(self.observation_names)
+        missing = [name for name in self.trained_observation_names if name not in self.observation_names]
+        if missing:
+            raise ValueError(
+                f"the agent in {folder} was trained on the observation signals "
+                f"{list(self.trained_observation_names)}, but the env does not observe {missing} (it observes "
+                f"{list(self.observation_names)}). Build the env with observation={self.trained_observation_names!r}")
+        self._columns = np.array([self.observation_names.index(n) for n in self.trained_observation_names],
+                                 dtype=np.intp)
+        self.max_current = _max_current_of(env)
+        high = np.float32(self.max_current)
+        self._action_high = high if float(high) <= self.max_current else np.nextafter(high, np.float32(0))
+        self._load_statistics(stats_path)
+        self.model = self._load_model(model_path, device)
+
+    def _load_statistics(self, stats_path: Path) -> None:
+        with stats_path.open("rb") as handle:
+            vecnormalize = pickle.load(handle)  # noqa: S301  (trusted files only: see the docstring)
+        self.norm_obs = bool(getattr(vecnormalize, "norm_obs", True))
+        rms = vecnormalize.obs_rms
+        mean = np.asarray(rms.mean, dtype=np.float64)
+        var = np.asarray(rms.var, dtype=np.float64)
+        if mean.shape != (len(self.trained_observation_names),):
+            raise ValueError(f"{stats_path}: statistics of {mean.shape} observations, but the agent "
+                             f"observes {len(self.trained_observation_names)} signals")
+        self.obs_mean = mean
+        self.obs_std = np.sqrt(var + float(vecnormalize.epsilon))
+        self.clip_obs = float(vecnormalize.clip_obs)
+
+    def _load_model(self, model_path: Path, device: str) -> Any:
+        from stable_baselines3 import PPO, SAC, TD3
+
+        algorithms = {"sac": SAC, "td3": TD3, "ppo": PPO}
+        if self.algo not in algorithms:
+            raise ValueError(f"unknown algorithm {self.algo!r} in {self.path}; known: {sorted(algorithms)}")
+        # schedules are not needed for inference; replacing them avoids unpickling old closures
+        custom = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0}
+        model = algorithms[self.algo].load(str(model_path), device=device, custom_objects=custom)
+        space = model.observation_space
+        if space.shape != (len(self.trained_observation_names),):
+            raise ValueError(f"{model_path}: the model observes {space.shape}, but observation_names.json "
+                             f"lists {len(self.trained_observation_names)} signals")
+        return model
+
+    def normalise(self, observation: NDArray[Any]) -> NDArray[np.float32]:
+        """The model's input for env observations (n, obs_dim): the trained columns, normalised."""
+        obs = np.asarray(observation, dtype=np.float64)[..., self._columns]
+        if self.norm_obs:
+            obs = np.clip((obs - self.obs_mean) / self.obs_std, -self.clip_obs, self.clip_obs)
+        return obs.astype(np.float32)
+
+    def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[NDArray[np.float32], Any]:
+        """Currents [A]: (obs_dim,) -> (1,), (n, obs_dim) -> (n, 1); ``state`` unchanged."""
+        obs = np.asarray(observation, dtype=np.float64)
+        single = obs.ndim == 1
+        if single:
+            obs = obs[None, :]
+        if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
+            raise ValueError(f"observation must have shape ({self.obs_dim},) or (n, {self.obs_dim}) "
+                             f"(entries {list(self.observation_names)}), got {np.shape(observation)}")
+        if not np.all(np.isfinite(obs)):
+            rows, cols = np.nonzero(~np.isfinite(obs))
+            raise ValueError(f"observation must be finite; got {obs[rows[0], cols[0]]!r} in row {rows[0]}, "
+                             f"entry {self.observation_names[cols[0]]!r}")
+        action, _ = self.model.predict(self.normalise(obs), deterministic=deterministic)
+        a = np.clip(np.asarray(action, dtype=np.float64).reshape(obs.shape[0], 1), -1.0, 1.0)
+        current = np.clip((a + 1.0) * (0.5 * self.max_current), 0.0, self.max_current).astype(np.float32)
+        current = np.minimum(current, self._action_high)
+        return (current[0] if single else current), state
+
+    def reset(self) -> None:
+        """Nothing to reset (the agent is stateless); for symmetry with the controllers."""
+
+    def __repr__(self) -> str:
+        return f"SB3AgentPolicy(path={str(self.path)!r}, algo={self.algo!r})"
+
