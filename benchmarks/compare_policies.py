@@ -49,7 +49,7 @@ def policy_factories(agent: Path | None = DEFAULT_AGENT) -> dict[str, Callable[[
         "passive-1A": lambda env: c.PassiveController(env, current=1.0),
         "passive-3A": lambda env: c.PassiveController(env, current=3.0),
         "skyhook": lambda env: c.SkyhookController(env),
-        "skyhook-paper": lambda env: c.SkyhookController(env, c_sky=c.PAPER_C_SKY),
+        "skyhook-paper": lambda env: c.SkyhookController(env, c_sky=c.PAPER_SKYHOOK_C_SKY),
         "skyhook-on-off": lambda env: c.SkyhookController(env, mode="on_off"),
         "groundhook": lambda env: c.GroundhookController(env),
         "hybrid": lambda env: c.HybridController(env),
@@ -57,7 +57,7 @@ def policy_factories(agent: Path | None = DEFAULT_AGENT) -> dict[str, Callable[[
         "sh-add": lambda env: c.SHADDController(env),
         "clipped-lqr": lambda env: c.ClippedLQRController(env),
         "sensitivity": lambda env: c.SensitivityController(env),
-        "sensitivity-paper": lambda env: c.SensitivityController(env, mu1=c.PAPER_MU1, mu2=c.PAPER_MU2),
+        "sensitivity-paper": lambda env: c.SensitivityController(env, mu1=c.PAPER_SENSITIVITY_MU1, mu2=c.PAPER_SENSITIVITY_MU2),
     }
     if agent is not None and (Path(agent) / "model.zip").exists() and hasattr(c, "SB3AgentPolicy"):
         factories["sac-agent"] = lambda env: c.SB3AgentPolicy(env, path=Path(agent))

@@ -113,11 +113,14 @@ def evaluate_policy_on_suite(make_policy: Callable[[Any], Policy], *, name: str,
                              cases: Sequence[RoadCase] = ROAD_SUITE, n_seeds: int = 5,
                              env_kwargs: Mapping[str, Any] | None = None,
                              case_indices: Sequence[int] | None = None,
+                             seeds: NDArray[np.int64] | None = None,
                              record: Iterable[str] = ()) -> EvaluationResult:
     """Run one episode per (case, seed) in a single native vector env and collect the metrics.
 
-    ``case_indices`` are the indices of ``cases`` in ROAD_SUITE (they fix the seeds), by default
-    looked up by name. ``record`` names per-step info signals to keep (RECORD_KEYS).
+    The road seeds are ``evaluation_seed(case_indices[c], k)``, ``case_indices`` being the
+    indices of ``cases`` in ROAD_SUITE (by default looked up by name), unless ``seeds`` (an int
+    array (n_cases, n_seeds)) gives them, e.g. training seeds for tuning. ``record`` names
+    per-step info signals to keep (RECORD_KEYS).
     """
     from .vector_env import MRQuarterCarVectorEnv  # gymnasium only when evaluating
 
@@ -128,10 +131,15 @@ def evaluate_policy_on_suite(make_policy: Callable[[Any], Policy], *, name: str,
     if unknown:
         raise ValueError(f"cannot record {unknown}; choose from {list(RECORD_KEYS)}")
     names = [case.name for case in cases]
-    if case_indices is None:
-        suite_names = [case.name for case in ROAD_SUITE]
-        case_indices = [suite_names.index(n) if n in suite_names else 500 + i for i, n in enumerate(names)]
-    seeds = np.array([[evaluation_seed(c, k) for k in range(n_seeds)] for c in case_indices])
+    if seeds is None:
+        if case_indices is None:
+            suite_names = [case.name for case in ROAD_SUITE]
+            case_indices = [suite_names.index(n) if n in suite_names else 500 + i for i, n in enumerate(names)]
+        seeds = np.array([[evaluation_seed(c, k) for k in range(n_seeds)] for c in case_indices])
+    else:
+        seeds = np.asarray(seeds, dtype=np.int64)
+        if seeds.shape != (len(cases), n_seeds):
+            raise ValueError(f"seeds must have shape {(len(cases), n_seeds)}, got {seeds.shape}")
     roads = [case.road for case in cases for _ in range(n_seeds)]
     env = MRQuarterCarVectorEnv(len(roads), road=roads, **dict(env_kwargs or {}))
     policy = make_policy(env)

@@ -1,0 +1,324 @@
+"""SB3VecEnvAdapter: the native batched MRQuarterCarVectorEnv as a Stable-Baselines3 ``VecEnv``.
+
+Stable-Baselines3 cannot take a Gymnasium ``VectorEnv``; this thin adapter gives it one batched
+simulation of ``num_envs`` cars with SB3's conventions:
+
+* the vector env runs in ``SAME_STEP`` autoreset mode: an ending step resets the sub-env inside
+  the step and returns the first observation of its next episode; the true last observation is
+  ``infos[i]["terminal_observation"]``, ``infos[i]["TimeLimit.truncated"]`` is
+  ``truncated and not terminated``, and ``dones = terminated | truncated``;
+* ``reset()`` returns the observations only (the reset infos are in ``reset_infos``);
+* ``seed(seed)`` takes effect at the next ``reset()``: sub-env i then gets seed + i
+  (SB3 semantics); see :meth:`SB3VecEnvAdapter.reset` for resets without a new seed;
+* ``infos`` is a list of one dict per sub-env, made from the vector env's dict of arrays: the
+  per-env scalars (``body_acc``, ``deflection``, ``tire_force``, ``current``, ``road_height``,
+  ``time``, the ``reward_<term>`` values, ``action_clipped``, ``clipped_actions``,
+  ``non_finite_state``) and, on the final step of an episode, ``episode_metrics`` (a dict of
+  floats, as the single env's). On a final step these are the values of that last step, not of
+  the reset that followed, exactly like the single env's final info;
+* the spaces are the single-env spaces.
+
+**Action rescaling.** The agent acts in ``Box(-1, 1, (1,), float32)``; the adapter maps an
+action a linearly to the current I = (a + 1) / 2 * I_max [A] (I_max = 3 A: -1 -> 0 A,
+0 -> 1.5 A, 1 -> 3 A) after clipping a to [-1, 1]. The adapter owns this mapping, so a model
+trained on it (and saved) acts in [-1, 1]; :func:`action_to_current` and
+:func:`current_to_action` are the mapping for policies that replay such a model on the plain env.
+
+**Training roads.** The vector env takes one road per sub-env and draws a new realisation of
+that road every episode (from the sub-env's own seeded generator). :func:`training_roads` spreads
+``num_envs`` sub-envs over ISO 8608 classes B, C and D and speeds from 10 to 30 m/s, so every
+batch of transitions mixes all of them (num_envs = 16: classes B, C, D in turn, speeds
+10, 14, 18, 22, 26, 30 m/s).
+
+**Reward scale.** ``reward_scale`` multiplies each sub-env's reward (and the ``reward_<term>``
+infos are left as the env's): ``None`` (1), a sequence of num_envs factors, or ``"road"``, which
+divides by the road-velocity PSD G0 = (2 pi n0)^2 Gd(n0) V of the sub-env's ISO road relative to
+class C at 20 m/s, so that smooth slow roads weigh as much as rough fast ones (the comfort cost
+of a linear car grows in proportion to G0).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode
+from numpy.typing import NDArray
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
+
+from mr_suspension_env.roads import ISO8608, Road, make_road
+from mr_suspension_env.vector_env import MRQuarterCarVectorEnv
+
+__all__ = [
+    "SB3VecEnvAdapter",
+    "training_roads",
+    "action_to_current",
+    "current_to_action",
+    "TRAINING_CLASSES",
+    "TRAINING_SPEED_RANGE",
+]
+
+#: ISO 8608 classes of the training roads.
+TRAINING_CLASSES: tuple[str, ...] = ("B", "C", "D")
+#: Range of training speeds [m/s] (36 to 108 km/h).
+TRAINING_SPEED_RANGE: tuple[float, float] = (10.0, 30.0)
+
+# vector-env info keys that are not per-env scalars
+_SPECIAL_KEYS = frozenset({"final_obs", "final_info", "episode_metrics"})
+
+
+def training_roads(num_envs: int, classes: Sequence[str] = TRAINING_CLASSES,
+                   speeds: tuple[float, float] = TRAINING_SPEED_RANGE) -> list[ISO8608]:
+    """One ISO 8608 road per sub-env, covering ``classes`` x ``speeds``.
+
+    Sub-env i drives class ``classes[i % len(classes)]`` at speed
+    ``lo + (hi - lo) * (i // len(classes)) / (ceil(num_envs / len(classes)) - 1)`` [m/s]
+    (``lo`` for a single speed slot): each group of ``len(classes)`` consecutive sub-envs shares
+    a speed, and the speeds are evenly spread from lo to hi.
+    """
+    if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
+    if not classes:
+        raise ValueError("classes must name at least one ISO 8608 class")
+    lo, hi = (float(s) for s in speeds)
+    if not (0.0 < lo <= hi and math.isfinite(hi)):
+        raise ValueError(f"speeds must be (lo, hi) with 0 < lo <= hi, got {speeds!r}")
+    slots = math.ceil(num_envs / len(classes))
+    roads = []
+    for i in range(int(num_envs)):
+        slot = i // len(classes)
+        speed = lo if slots == 1 else lo + (hi - lo) * slot / (slots - 1)
+        roads.append(ISO8608(classes[i % len(classes)], speed=speed))
+    return roads
+
+
+def action_to_current(action: Any, max_current: float) -> NDArray[np.float32]:
+    """The agent's action a in [-1, 1] (clipped to it) as a current (a + 1) / 2 * max_current [A]."""
+    a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+    return np.clip((a + 1.0) * (0.5 * max_current), 0.0, max_current).astype(np.float32)
+
+
+def current_to_action(current: Any, max_current: float) -> NDArray[np.float32]:
+    """The inverse of :func:`action_to_current`: 2 I / max_current - 1, clipped to [-1, 1]."""
+    i = np.asarray(current, dtype=np.float64)
+    return np.clip(2.0 * i / max_current - 1.0, -1.0, 1.0).astype(np.float32)
+
+
+def _road_scale(road: Road) -> float:
+    """1 / (G0 / G0 of class C at 20 m/s) for an ISO 8608 road of waviness 2, else 1."""
+    if isinstance(road, ISO8608):
+        reference = ISO8608("C", speed=20.0)
+        return (reference.gd_n0 * reference.speed) / (road.gd_n0 * road.speed)
+    return 1.0
+
+
+class SB3VecEnvAdapter(VecEnv):
+    """``num_envs`` quarter cars in one :class:`MRQuarterCarVectorEnv` (SAME_STEP autoreset),
+    as an SB3 ``VecEnv`` acting in [-1, 1] (see the module docstring for every convention).
+
+    Parameters
+    ----------
+    num_envs : int or MRQuarterCarVectorEnv
+        Number of sub-envs (a vector env is built), or an existing vector env in ``SAME_STEP``
+        autoreset mode to adapt (then ``road`` and ``env_kwargs`` must not be given).
+    road : Road, str, sequence of them, or None
+        Road of every sub-env, or one per sub-env; ``None``: :func:`training_roads`.
+    reward_scale : None, "road" or sequence of float
+        Per-sub-env reward factor (module docstring).
+    **env_kwargs
+        The vector env's other keyword arguments (``reward_weights``, ``observation``, ``params``,
+        ``damper``, ``duration``, ``control_dt``, ...).
+
+    ``get_attr`` returns the vector env's attribute for each index (the sub-envs share one
+    simulation, so ``observation_names``, ``control_dt``, ``damper``, ``params`` ... are common),
+    except ``road``, which is each sub-env's own road. ``set_attr`` and ``env_method`` act on
+    the vector env and so only for all indices at once. ``env_is_wrapped`` is all False: the
+    sub-envs are not Gymnasium envs and carry no wrappers.
+    """
+
+    def __init__(self, num_envs: int | MRQuarterCarVectorEnv = 16, *,
+                 road: Road | str | Sequence[Road | str] | None = None,
+                 reward_scale: str | Sequence[float] | None = None, **env_kwargs: Any) -> None:
+        if isinstance(num_envs, MRQuarterCarVectorEnv):
+            if road is not None or env_kwargs:
+                raise TypeError("pass road and env keyword arguments only when num_envs is an int")
+            if num_envs.autoreset_mode is not AutoresetMode.SAME_STEP:
+                raise ValueError("SB3VecEnvAdapter needs a vector env in SAME_STEP autoreset mode "
+                                 f"(got {num_envs.autoreset_mode})")
+            venv = num_envs
+        else:
+            if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+                raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
+            if "autoreset_mode" in env_kwargs:
+                raise TypeError("the adapter always uses SAME_STEP autoreset; do not pass autoreset_mode")
+            if road is None:
+                road = training_roads(int(num_envs))
+            venv = MRQuarterCarVectorEnv(int(num_envs), autoreset_mode=AutoresetMode.SAME_STEP,
+                                         road=road, **env_kwargs)
+        self.venv = venv
+        n = venv.num_envs
+        self.max_current = float(venv.task.max_current)
+        self.roads: tuple[Road, ...] = tuple(venv.task.road_for(i) for i in range(n))
+        self.reward_scale = self._check_scale(reward_scale, n)
+        self._actions: NDArray[np.float32] | None = None
+        self._seeded: list[int] | None = None   # the seeds of the last seeded reset
+        self._resets_since_seed = 0
+        self._started = False
+        super().__init__(n, venv.single_observation_space,
+                         spaces.Box(-1.0, 1.0, (1,), np.float32))
+
+    def _check_scale(self, reward_scale: str | Sequence[float] | None, n: int) -> NDArray[np.float64] | None:
+        if reward_scale is None:
+            return None
+        if isinstance(reward_scale, str):
+            if reward_scale != "road":
+                raise ValueError(f"reward_scale must be None, 'road' or {n} factors, got {reward_scale!r}")
+            scale = np.array([_road_scale(r) for r in self.roads])
+        else:
+            scale = np.asarray(reward_scale, dtype=np.float64)
+            if scale.shape != (n,):
+                raise ValueError(f"reward_scale must have {n} entries, got shape {scale.shape}")
+        if not np.all(np.isfinite(scale) & (scale > 0.0)):
+            raise ValueError(f"reward_scale factors must be finite and > 0, got {scale.tolist()}")
+        return scale
+
+    # -- public description (read by controllers and SB3AgentPolicy) -----------------------------
+    @property
+    def observation_names(self) -> tuple[str, ...]:
+        return self.venv.observation_names
+
+    @property
+    def unwrapped(self) -> MRQuarterCarVectorEnv:
+        """The adapted vector env (carries ``observation_names``, ``params``, ``damper`` ...)."""
+        return self.venv
+
+    # -- VecEnv API ---------------------------------------------------------------------------
+    def reset(self) -> NDArray[np.float32]:
+        """Reset every sub-env and return the (num_envs, obs_dim) observations.
+
+        With a seed from :meth:`seed` pending, sub-env i is reset with it (seed + i). Without one,
+        after an earlier seeded reset, the r-th later reset uses seed + i + r * num_envs: this
+        keeps a seeded run reproducible, because ``MRQuarterCarVectorEnv.reset(seed=None)``
+        draws fresh OS entropy for every sub-env instead of continuing its generator. Never
+        seeded: unseeded (OS entropy).
+        """
+        if any(self._options):
+            raise ValueError(f"MRQuarterCarVectorEnv takes no reset options, got {self._options}")
+        seeds: list[int] | None
+        if any(s is not None for s in self._seeds):
+            if any(s is None for s in self._seeds):
+                raise ValueError(f"seed all sub-envs or none, got {self._seeds}")
+            seeds = [int(s) for s in self._seeds]  # type: ignore[arg-type]
+            self._seeded, self._resets_since_seed = seeds, 0
+        elif self._seeded is not None:
+            self._resets_since_seed += 1
+            shift = self._resets_since_seed * self.num_envs
+            seeds = [s + shift for s in self._seeded]
+        else:
+            seeds = None
+        obs, info = self.venv.reset(seed=seeds)
+        self.reset_infos = self._split(info, np.zeros(self.num_envs, dtype=np.bool_))
+        self._reset_seeds()
+        self._reset_options()
+        self._started = True
+        return obs
+
+    def step_async(self, actions: NDArray[Any]) -> None:
+        self._actions = action_to_current(np.asarray(actions).reshape(self.num_envs, 1), self.max_current)
+
+    def step_wait(self) -> VecEnvStepReturn:
+        if self._actions is None:
+            raise RuntimeError("call step_async() before step_wait()")
+        if not self._started:
+            raise RuntimeError("call reset() before stepping")
+        actions, self._actions = self._actions, None
+        obs, rewards, terminated, truncated, info = self.venv.step(actions)
+        dones = terminated | truncated
+        rewards = rewards.astype(np.float32) if self.reward_scale is None \
+            else (rewards * self.reward_scale).astype(np.float32)
+        infos = self._split(info, dones)
+        if dones.any():
+            final_obs = info["final_obs"]
+            for i in np.flatnonzero(dones):
+                infos[i]["terminal_observation"] = final_obs[i].copy()
+                infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+        return obs, rewards, dones, infos
+
+    def _split(self, info: Mapping[str, Any], dones: NDArray[np.bool_]) -> list[dict[str, Any]]:
+        """The vector info dict of arrays as one dict of Python scalars per sub-env; the
+        sub-envs that ended take their final-step values from ``final_info``."""
+        n = self.num_envs
+        infos = self._columns(info, range(n), n)
+        if dones.any():
+            final = info["final_info"]
+            ended = np.flatnonzero(dones)
+            finals = self._columns(final, ended, n)
+            metrics = final.get("episode_metrics")
+            for k, i in enumerate(ended):
+                infos[i] = finals[k]
+                if metrics is not None:
+                    infos[i]["episode_metrics"] = {
+                        key: (value[i].item() if isinstance(value[i], np.generic) else value[i])
+                        for key, value in metrics.items()
+                        if not key.startswith("_") and metrics[f"_{key}"][i]}
+        return infos
+
+    @staticmethod
+    def _columns(info: Mapping[str, Any], rows: Iterable[int], n: int) -> list[dict[str, Any]]:
+        rows = list(rows)
+        out: list[dict[str, Any]] = [{} for _ in rows]
+        for key, value in info.items():
+            if key.startswith("_") or key in _SPECIAL_KEYS or not isinstance(value, np.ndarray) \
+                    or value.shape != (n,):
+                continue
+            mask = info.get(f"_{key}")
+            column = value.tolist()
+            if mask is None or mask.all():
+                for d, i in zip(out, rows):
+                    d[key] = column[i]
+            else:
+                for d, i in zip(out, rows):
+                    if mask[i]:
+                        d[key] = column[i]
+        return out
+
+    def close(self) -> None:
+        self.venv.close()
+
+    def _indices(self, indices: VecEnvIndices) -> list[int]:
+        if indices is None:
+            return list(range(self.num_envs))
+        if isinstance(indices, (int, np.integer)):
+            return [int(indices)]
+        return [int(i) for i in indices]
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        rows = self._indices(indices)
+        if attr_name == "road":
+            return [self.roads[i] for i in rows]
+        value = getattr(self.venv, attr_name)
+        return [value for _ in rows]
+
+    def _all_or_raise(self, what: str, indices: VecEnvIndices) -> None:
+        if sorted(set(self._indices(indices))) != list(range(self.num_envs)):
+            raise ValueError(f"{what} acts on the one batched vector env: it cannot address a subset "
+                             f"of sub-envs (indices={indices!r})")
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        self._all_or_raise("set_attr", indices)
+        setattr(self.venv, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None,
+                   **method_kwargs: Any) -> list[Any]:
+        self._all_or_raise("env_method", indices)
+        result = getattr(self.venv, method_name)(*method_args, **method_kwargs)
+        return [result for _ in range(self.num_envs)]
+
+    def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
+        return [False for _ in self._indices(indices)]
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        return [None for _ in range(self.num_envs)]

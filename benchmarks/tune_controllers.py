@@ -1,0 +1,139 @@
+"""Tune every controller gain on training roads: best Wk-weighted comfort with DLC <= passive 0 A.
+
+The procedure (rerunnable, deterministic):
+
+* training roads: ISO 8608 classes B, C and D at 10, 20 and 30 m/s, ``--seeds`` realisations
+  each, road seeds ``TUNING_SEED_BASE + ...`` (below TRAINING_SEED_LIMIT, so disjoint from every
+  evaluation seed of the benchmark);
+* for each controller, a grid over its gains (GRIDS); each grid point drives all training roads
+  in one vector env with the default env settings (5 ms control, 10 s episodes);
+* score: the mean over roads of a_w / a_w(passive 0 A) (ISO 2631-1 Wk-weighted RMS body
+  acceleration); constraint: the mean over roads of DLC / DLC(passive 0 A) <= 1 (road holding no
+  worse than the softest passive setting);
+* the feasible grid point with the lowest score wins (ties: the earlier point).
+
+The winners are the controllers' DEFAULT_* constants (copied by hand into the code, with this
+script's output as the record); the paper's gains stay available as PAPER_*.
+
+    python -m benchmarks.tune_controllers [--seeds 3] [--out results/tuning]
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mr_suspension_env.evaluation import TRAINING_SEED_LIMIT, RoadCase, evaluate_policy_on_suite
+from mr_suspension_env.roads import ISO8608
+
+from .reporting import markdown_table, provenance, write_atomic, write_json
+
+TUNING_SEED_BASE = 500_000
+TRAINING_ROADS: tuple[RoadCase, ...] = tuple(
+    RoadCase(f"train-iso-{c}-{int(v)}", ISO8608(c, speed=v), f"ISO 8608 class {c} at {v:g} m/s")
+    for c in "BCD" for v in (10.0, 20.0, 30.0))
+BENCHMARK_OBSERVATION = ("deflection", "deflection_rate", "body_vel", "body_acc", "wheel_vel",
+                         "current", "tire_deflection")
+
+#: Gains searched per controller (keyword -> values); the product of the values is searched.
+GRIDS: dict[str, dict[str, Sequence[Any]]] = {
+    "skyhook": {"c_sky": (250.0, 500.0, 1000.0, 1500.0, 2000.0, 3000.0, 4000.0, 6000.0, 8000.0)},
+    "groundhook": {"c_gnd": (100.0, 250.0, 500.0, 1000.0, 1500.0, 2000.0, 3000.0)},
+    "hybrid": {"gain": (500.0, 1000.0, 2000.0, 4000.0), "alpha": (0.25, 0.5, 0.75, 0.9, 1.0)},
+    "sh-add": {"alpha": (0.01, 0.02, 0.044, 0.08, 0.15, 0.3, 0.6, 1.2)},
+    "clipped-lqr": {"deflection": (10.0, 1e2, 1e3, 1e4), "tire_deflection": (1e2, 1e3, 1e4, 1e5)},
+    # mu1 > 0: with mu1 = mu2 = 0 the current never leaves 0 A and the law is switched off
+    "sensitivity": {"mu1": (0.5, 5.0, 50.0, 500.0), "mu2": (0.0, 5.0, 25.0, 100.0, 400.0),
+                    "velocity": ("signed", "absolute")},
+}
+
+
+def _factory(name: str, gains: dict[str, Any]) -> Callable[[Any], Any]:
+    import controllers as c
+
+    if name == "passive":
+        return lambda env: c.PassiveController(env, current=0.0)
+    if name == "skyhook":
+        return lambda env: c.SkyhookController(env, **gains)
+    if name == "groundhook":
+        return lambda env: c.GroundhookController(env, **gains)
+    if name == "hybrid":
+        return lambda env: c.HybridController(env, **gains)
+    if name == "sh-add":
+        return lambda env: c.SHADDController(env, **gains)
+    if name == "clipped-lqr":
+        weights = {"body_acc": 1.0, "force": 0.0, **gains}
+        return lambda env: c.ClippedLQRController(env, weights=weights)
+    if name == "sensitivity":
+        return lambda env: c.SensitivityController(env, **gains)
+    raise ValueError(f"unknown controller {name!r}")
+
+
+def tuning_seeds(n_seeds: int) -> np.ndarray:
+    seeds = np.array([[TUNING_SEED_BASE + 1000 * c + k for k in range(n_seeds)]
+                      for c in range(len(TRAINING_ROADS))])
+    if seeds.max() >= TRAINING_SEED_LIMIT:
+        raise ValueError("tuning seeds must stay below TRAINING_SEED_LIMIT")
+    return seeds
+
+
+def score(name: str, gains: dict[str, Any], n_seeds: int) -> tuple[np.ndarray, np.ndarray]:
+    """Mean a_w and DLC per training road (over the seeds)."""
+    result = evaluate_policy_on_suite(_factory(name, gains), name=name, cases=TRAINING_ROADS,
+                                      n_seeds=n_seeds, seeds=tuning_seeds(n_seeds),
+                                      env_kwargs={"observation": BENCHMARK_OBSERVATION})
+    return (result.metrics["body_acc_wk_rms"].astype(float).mean(axis=1),
+            result.metrics["dlc"].astype(float).mean(axis=1))
+
+
+def tune(names: Sequence[str], n_seeds: int) -> dict[str, Any]:
+    ref_aw, ref_dlc = score("passive", {}, n_seeds)
+    out: dict[str, Any] = {"reference": {"a_w": ref_aw.tolist(), "dlc": ref_dlc.tolist()}, "controllers": {}}
+    for name in names:
+        grid = GRIDS[name]
+        points = []
+        for values in itertools.product(*grid.values()):
+            gains = dict(zip(grid, values))
+            aw, dlc = score(name, gains, n_seeds)
+            points.append({"gains": gains, "a_w_ratio": float(np.mean(aw / ref_aw)),
+                           "dlc_ratio": float(np.mean(dlc / ref_dlc))})
+        feasible = [p for p in points if p["dlc_ratio"] <= 1.0]
+        best = min(feasible, key=lambda p: p["a_w_ratio"]) if feasible else None
+        out["controllers"][name] = {"grid": {k: list(v) for k, v in grid.items()}, "points": points, "best": best}
+        print(f"{name}: best {best}")
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--controllers", nargs="+", default=list(GRIDS), choices=list(GRIDS))
+    parser.add_argument("--seeds", type=int, default=3, help="realisations per training road")
+    parser.add_argument("--out", type=Path, default=Path("results/tuning"))
+    args = parser.parse_args(argv)
+    start = time.perf_counter()
+    result = tune(args.controllers, args.seeds)
+    result["config"] = provenance({"controllers": args.controllers, "seeds": args.seeds,
+                                   "roads": [case.name for case in TRAINING_ROADS],
+                                   "seed_base": TUNING_SEED_BASE})
+    result["seconds"] = time.perf_counter() - start
+    write_json(args.out / "tuning.json", result)
+    rows = []
+    for name, entry in result["controllers"].items():
+        best = entry["best"]
+        rows.append([name, best["gains"] if best else "none feasible",
+                     f"{best['a_w_ratio']:.3f}" if best else "-", f"{best['dlc_ratio']:.3f}" if best else "-"])
+    text = ("# Tuned gains (training roads, DLC <= passive 0 A)\n\n"
+            + markdown_table(["controller", "gains", "a_w / passive 0 A", "DLC / passive 0 A"], rows))
+    write_atomic(args.out / "tuning.md", text)
+    print(text)
+    print(f"{time.perf_counter() - start:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
