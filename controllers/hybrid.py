@@ -11,10 +11,10 @@ from .base import Controller, check_gain
 
 __all__ = ["HybridController", "DEFAULT_HYBRID_GAIN", "DEFAULT_HYBRID_ALPHA"]
 
-#: Default G [N s/m]: the skyhook default, so that alpha = 1 is the paper's skyhook; to be tuned.
-DEFAULT_HYBRID_GAIN = 1500.0
-#: Default alpha: the even blend of skyhook and groundhook (Goncalves & Ahmadian's reference case).
-DEFAULT_HYBRID_ALPHA = 0.5
+#: Default G [N s/m] and alpha, tuned by `python -m benchmarks.tune_controllers` (results/tuning/tuning.md: best a_w with DLC <= passive 0 A on the training roads). The optimum is alpha = 1 (pure skyhook): on comfort the
+#: groundhook share never pays on these roads.
+DEFAULT_HYBRID_GAIN = 2000.0
+DEFAULT_HYBRID_ALPHA = 1.0
 
 
 class HybridController(Controller):

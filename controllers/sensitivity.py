@@ -43,9 +43,10 @@ __all__ = [
 PAPER_SENSITIVITY_MU1 = 0.5
 #: mu_2 of the paper's comparison (Fig. 10) [A/m]: I' = mu2 z_s'.
 PAPER_SENSITIVITY_MU2 = 25.0
-#: Defaults: the paper's gains until a tuning procedure sets them.
-DEFAULT_SENSITIVITY_MU1 = PAPER_SENSITIVITY_MU1
-DEFAULT_SENSITIVITY_MU2 = PAPER_SENSITIVITY_MU2
+#: Defaults, tuned by `python -m benchmarks.tune_controllers` (results/tuning/tuning.md: best a_w with DLC <= passive 0 A on the training roads), over mu1 > 0 (mu1 = mu2 = 0 switches the law off). No gain pair
+#: beats passive 0 A on comfort there (best: a_w 1.02 x passive 0 A, DLC 0.95 x).
+DEFAULT_SENSITIVITY_MU1 = 0.5
+DEFAULT_SENSITIVITY_MU2 = 0.0
 #: Default leak of the body-velocity integrator [1/s]: 0, the paper's pure integral of eq. (7).
 DEFAULT_SENSITIVITY_LEAK = 0.0
 #: Readings of the mu_2 term: "signed" w = z_s' (eqs. 22, 27), "absolute" w = |z_s'| (the prose).

@@ -13,8 +13,8 @@ __all__ = ["SkyhookController", "PAPER_SKYHOOK_C_SKY", "DEFAULT_SKYHOOK_C_SKY", 
 
 #: c_sky of the paper's comparison (Section 5, Fig. 10) [N s/m].
 PAPER_SKYHOOK_C_SKY = 1500.0
-#: Default c_sky [N s/m]: the paper's value until a tuning procedure sets it.
-DEFAULT_SKYHOOK_C_SKY = PAPER_SKYHOOK_C_SKY
+#: Default c_sky [N s/m], tuned by `python -m benchmarks.tune_controllers` (results/tuning/tuning.md: best a_w with DLC <= passive 0 A on the training roads).
+DEFAULT_SKYHOOK_C_SKY = 3000.0
 SKYHOOK_MODES = ("continuous", "on_off")
 
 

@@ -27,6 +27,7 @@ dI/dt = (I_command - I) / time_constant. 0 (the default) is the paper: the comma
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -222,7 +223,10 @@ class PolynomialMRDamper(Damper):
 
     def __post_init__(self) -> None:
         for name in ("a", "b"):
-            coeffs = tuple(check_real(f"{name}[{k}]", c) for k, c in enumerate(getattr(self, name)))
+            value = getattr(self, name)
+            if isinstance(value, (str, bytes)) or not isinstance(value, Sequence | np.ndarray):
+                raise TypeError(f"{name} must be a sequence of {N_COEFFS} coefficients, got {value!r}")
+            coeffs = tuple(check_real(f"{name}[{k}]", c) for k, c in enumerate(value))
             if len(coeffs) != N_COEFFS:
                 raise ValueError(f"{name} must have {N_COEFFS} coefficients (degree 6), got {len(coeffs)}")
             object.__setattr__(self, name, coeffs)

@@ -13,7 +13,6 @@ from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
 from .damper import Damper, PolynomialMRDamper
-from .dynamics import COST_NAMES
 from .env import _INFO_INDEX, INFO_SIGNALS, NON_FINITE_REWARD, REWARD_TERM_KEYS, observation_space_for
 from .episode import batch_episode_metrics
 from .params import QuarterCarParams

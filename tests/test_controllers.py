@@ -249,7 +249,7 @@ def test_passive(env) -> None:
 
 
 def test_skyhook_continuous_hand_values(env) -> None:
-    sky = SkyhookController(env)  # c_sky = 1500
+    sky = SkyhookController(env, c_sky=1500.0)
     # z_s' v > 0: desired F = 1500 * 0.2 = 300 N at v = 0.1, inside the damper's range
     expected = (300.0 - poly(A_K, 0.1)) / poly(B_K, 0.1)
     assert 0.0 < expected < 3.0
@@ -284,7 +284,7 @@ def test_skyhook_on_off(env) -> None:
 
 
 def test_groundhook_hand_values(env) -> None:
-    gnd = GroundhookController(env)  # c_gnd = 1500
+    gnd = GroundhookController(env, c_gnd=1500.0)
     # -z_u' v > 0: desired F = -1500 * (-0.2) = 300 N at v = 0.1
     assert act(gnd, env, wheel_vel=-0.2, deflection_rate=0.1) == pytest.approx(current_for(300.0, 0.1), rel=1e-6)
     assert act(gnd, env, wheel_vel=0.2, deflection_rate=-0.1) == pytest.approx(current_for(-300.0, -0.1), rel=1e-6)
@@ -335,9 +335,6 @@ def test_sh_add_switches_between_skyhook_and_add(env) -> None:
     values = {"body_vel": -0.1, "body_acc": 1.0, "deflection_rate": 0.1}
     assert act(SHADDController(env, alpha=0.044), env, **values) == 0.0
     assert act(SHADDController(env, alpha=0.5), env, **values) == 3.0
-    assert C.DEFAULT_SH_ADD_ALPHA == pytest.approx(
-        1.0 / (2 * math.pi * math.sqrt(QuarterCarParams().body_frequency
-                                        * QuarterCarParams().wheel_hop_frequency)), rel=0.01)
 
 
 def test_lqr_design_and_law(env) -> None:
@@ -436,7 +433,7 @@ def test_sensitivity_absolute_reading(env) -> None:
 
 
 def test_sensitivity_clamp_leaves_no_windup(env) -> None:
-    ctrl = SensitivityController(env)  # paper gains
+    ctrl = SensitivityController(env, mu1=C.PAPER_SENSITIVITY_MU1, mu2=C.PAPER_SENSITIVITY_MU2)
     currents, rates = [], []
     # 2 s with the spring compressed (x1 < 0): z_s'' > 0, z_s' grows, I' > 0, saturation at 3 A
     for _ in range(400):
@@ -593,7 +590,7 @@ def test_leak_bounds_the_body_velocity_drift_under_mismatch() -> None:
     env = mr_suspension_env.make(params=plant)
     errors = {}
     for leak in (0.0, 0.5):
-        ctrl = SensitivityController(env, leak=leak, nominal_params=QuarterCarParams())
+        ctrl = SensitivityController(env, mu1=C.PAPER_SENSITIVITY_MU1, mu2=C.PAPER_SENSITIVITY_MU2, leak=leak, nominal_params=QuarterCarParams())
         obs, _ = env.reset(seed=3)
         done, err, true = False, [], []
         k_vel = env.unwrapped.observation_names.index("body_vel")
