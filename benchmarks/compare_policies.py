@@ -113,6 +113,8 @@ def _rows(results: dict[str, EvaluationResult]):
 
 
 def _fmt(mean: float, half: float) -> str:
+    if half <= 1e-9 * abs(mean):  # a deterministic road: every seed gives the same number
+        return f"{mean:.3g} ± 0"
     return f"{mean:.3g} ± {half:.2g}"
 
 
@@ -131,7 +133,8 @@ def table(results: dict[str, EvaluationResult]) -> str:
         rows.append(row)
     lines.append(markdown_table(header, rows))
     if REFERENCE in results:
-        lines.append(f"\n### Mean over roads of each metric relative to {REFERENCE} (< 1 is better)\n")
+        lines.append(f"\n### Mean over roads of each metric relative to {REFERENCE} (< 1 is better; "
+                     "current_mean in A)\n")
         header = ["policy", *TABLE_METRICS]
         rows = []
         ref = results[REFERENCE]
@@ -140,9 +143,12 @@ def table(results: dict[str, EvaluationResult]) -> str:
             for metric in TABLE_METRICS:
                 num = results[name].metrics[metric].astype(np.float64).mean(axis=1)
                 den = ref.metrics[metric].astype(np.float64).mean(axis=1)
+                if np.all(den == 0):  # e.g. the current of passive 0 A: report the value itself
+                    row.append(f"{num.mean():.3g} {EPISODE_METRIC_UNITS[metric]}")
+                    continue
                 with np.errstate(divide="ignore", invalid="ignore"):
                     ratio = np.where(den != 0, num / den, np.nan)
-                row.append(f"{np.nanmean(ratio):.3f}" if np.isfinite(ratio).any() else "n/a")
+                row.append(f"{np.nanmean(ratio):.3f}")
             rows.append(row)
         lines.append(markdown_table(header, rows))
     return "".join(lines)

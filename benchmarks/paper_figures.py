@@ -167,16 +167,20 @@ def claims(r: dict[str, Any]) -> list[tuple[str, str, str]]:
                  f"gain at 11.7 Hz passive/skyhook/sensitivity {_f(wheel)} 1/s^2, RMS 11-14 Hz "
                  f"{_f(wheel_band)} (better = at least 3 % lower; every damper shares the gain "
                  f"k_t/m_s = 436 1/s^2 at the invariant point, 10.25 Hz, close by)"))
+    full = (0.5, 20.0)
+    sens_nom = band(r["fig9"][25.0], full, "rms") / band(p0, full, "rms")
     for label, rr in r["robust"].items():
-        t_nom, t_new = band(rr["transmissibility nominal plant"], BODY_BAND), band(rr["transmissibility changed plant"], BODY_BAND)
-        sens_nom = r["fig9"][25.0]
-        rows.append((f"Figs. 11-14 ({label}, controller keeps the nominal model): control "
-                     "performance degrades only mildly",
-                     "see numbers",
-                     f"body-resonance transmissibility (mu2 = 0) nominal {t_nom:.3g}, changed {t_new:.3g}; "
-                     f"RMS acc gain 0.5-20 Hz with mu2 = 25: nominal plant {band(sens_nom, (0.5, 20), 'rms'):.3g}, "
-                     f"changed {band(rr['sensitivity (nominal model)'], (0.5, 20), 'rms'):.3g}; passive 0 A on the "
-                     f"changed plant {band(rr['passive 0 A'], (0.5, 20), 'rms'):.3g}, skyhook {band(rr['skyhook'], (0.5, 20), 'rms'):.3g}"))
+        t_nom = band(rr["transmissibility nominal plant"], BODY_BAND)
+        t_new = band(rr["transmissibility changed plant"], BODY_BAND)
+        sens_new = band(rr["sensitivity (nominal model)"], full, "rms") / band(rr["passive 0 A"], full, "rms")
+        sky_new = band(rr["skyhook"], full, "rms") / band(rr["passive 0 A"], full, "rms")
+        mild = abs(sens_new - sens_nom) <= 0.1 * sens_nom
+        rows.append((f"Figs. 11-14 ({label}, the controller keeps the nominal 390 kg / 25 kN/m model): "
+                     "the sensitivity law stays effective (its gain relative to passive changes little)",
+                     "reproduced" if mild else "not reproduced",
+                     f"RMS acc gain 0.5-20 Hz relative to passive 0 A on the same plant: nominal plant "
+                     f"{sens_nom:.3f}, changed plant {sens_new:.3f} (skyhook there {sky_new:.3f}); body-resonance "
+                     f"transmissibility z_s/z_r with mu2 = 0: nominal {t_nom:.3g}, changed {t_new:.3g}"))
     eig = r["eigen"]
     holds = all(row["claim"] for row in eig)
     rows.append(("Eq. (27): over 0-3 A all eigenvalues have negative real parts but one zero",

@@ -70,10 +70,10 @@ HELD_OUT_CASES = ("iso-C-36", "iso-C-72", "iso-C-108")
 DEFAULT_CONFIG: dict[str, dict[str, Any]] = {
     "sac": {"net_arch": [64, 64], "learning_rate": 1e-3, "batch_size": 512, "buffer_size": 500_000,
             "learning_starts": 20_000, "gamma": 0.99, "tau": 0.005, "train_freq": 1,
-            "gradient_steps": 1},
+            "gradient_steps": 1, "n_steps": 1},
     "td3": {"net_arch": [64, 64], "learning_rate": 1e-3, "batch_size": 512, "buffer_size": 500_000,
             "learning_starts": 20_000, "gamma": 0.99, "tau": 0.005, "train_freq": 1,
-            "gradient_steps": 1, "action_noise": 0.1},
+            "gradient_steps": 1, "n_steps": 1, "action_noise": 0.1},
     "ppo": {"net_arch": [64, 64], "learning_rate": 3e-4, "batch_size": 1024, "n_steps": 512,
             "n_epochs": 5, "gamma": 0.99, "gae_lambda": 0.95},
 }
@@ -138,7 +138,9 @@ def build_parser() -> argparse.ArgumentParser:
     for name, kind in (("learning-rate", float), ("batch-size", int), ("buffer-size", int),
                        ("learning-starts", int), ("gamma", float), ("train-freq", int),
                        ("gradient-steps", int), ("n-steps", int), ("n-epochs", int)):
-        p.add_argument(f"--{name}", type=kind, default=None, help="override the algorithm's default")
+        p.add_argument(f"--{name}", type=kind, default=None,
+                       help="override the algorithm's default" + (
+                           " (PPO: rollout steps per env; SAC/TD3: n-step returns)" if name == "n-steps" else ""))
     p.add_argument("--keep", choices=["best", "last"], default="best",
                    help="ship the best held-out model (default) or the last")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1: fastest for small nets)")
