@@ -17,7 +17,7 @@ from .episode import single_episode_metrics
 from .params import QuarterCarParams
 from .render import render_frame
 from .roads import Road, make_road
-from .simulation import DEFAULT_OBSERVATION, Simulation, SuspensionTask, check_command
+from .simulation import DEFAULT_OBSERVATION, Simulation, SuspensionTask, TaskDescription, check_command
 
 __all__ = ["MRQuarterCarEnv", "observation_space_for", "INFO_SIGNALS"]
 
@@ -40,7 +40,7 @@ def observation_space_for(task: SuspensionTask) -> spaces.Box:
     return spaces.Box(low, high, dtype=np.float32)
 
 
-class MRQuarterCarEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
+class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     """A quarter-car suspension with a magneto-rheological damper, driven over a road.
 
     ## Description
@@ -139,32 +139,6 @@ class MRQuarterCarEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._weights = self.task.weights
         self._clipped = 0
         self._needs_reset = True
-
-    # Public description, for controllers and tools (read-only).
-    @property
-    def observation_names(self) -> tuple[str, ...]:
-        """Names of the observation entries, in order."""
-        return self.task.observation
-
-    @property
-    def params(self) -> QuarterCarParams:
-        """The plant's parameters (nominal model for controllers)."""
-        return self.task.params
-
-    @property
-    def damper(self) -> Damper:
-        """The damper model."""
-        return self.task.damper
-
-    @property
-    def control_dt(self) -> float:
-        """Control period [s]."""
-        return self.task.control_dt
-
-    @property
-    def sim_dt(self) -> float:
-        """Physics step [s]."""
-        return self.task.sim_dt
 
     @property
     def max_steps(self) -> int:

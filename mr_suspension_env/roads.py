@@ -14,12 +14,14 @@ import abc
 import math
 import re
 from dataclasses import dataclass, field
-from numbers import Integral, Real
+from numbers import Integral
 from os import PathLike
 from typing import Callable, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike
+
+from .params import check_nonnegative, check_positive, check_real
 
 __all__ = [
     "ISO8608_CLASS_GD", "ISO8608_N0", "RoadRealisation", "Road", "Sine", "Chirp", "Bump", "Step",
@@ -58,32 +60,8 @@ _CHUNK_ELEMENTS = 2_000_000  # (times x harmonics) per temporary: 16 MB of float
 
 # ----------------------------------------------------------------------------- validation helpers
 
-def _real(name: str, value: object) -> float:
-    """``value`` as a float if it is a finite real number (not bool), else raise naming ``name``."""
-    if isinstance(value, bool) or not isinstance(value, Real):
-        raise TypeError(f"{name} must be a real number, got {value!r} ({type(value).__name__})")
-    result = float(value)
-    if not math.isfinite(result):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return result
-
-
-def _positive(name: str, value: object) -> float:
-    result = _real(name, value)
-    if result <= 0.0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
-    return result
-
-
-def _nonnegative(name: str, value: object) -> float:
-    result = _real(name, value)
-    if result < 0.0:
-        raise ValueError(f"{name} must be >= 0, got {value!r}")
-    return result
-
-
 def _nonzero(name: str, value: object) -> float:
-    result = _real(name, value)
+    result = check_real(name, value)
     if result == 0.0:
         raise ValueError(f"{name} must be non-zero, got {value!r}")
     return result
@@ -119,7 +97,7 @@ def _readonly_vector(name: str, value: ArrayLike, min_len: int) -> np.ndarray:
 
 
 def _check_duration(duration: object) -> float:
-    return _positive("duration", duration)
+    return check_positive("duration", duration)
 
 
 # ----------------------------------------------------------------------------- interfaces
@@ -146,7 +124,7 @@ class RoadRealisation(abc.ABC):
 
 def _sample_times(t0: object, dt: object, n: object) -> np.ndarray:
     """Validate ``sample`` arguments and return the time grid [s]."""
-    start, step = _real("t0", t0), _positive("dt", dt)
+    start, step = check_real("t0", t0), check_positive("dt", dt)
     if isinstance(n, bool) or not isinstance(n, Integral):
         raise TypeError(f"n must be an int, got {n!r} ({type(n).__name__})")
     if n < 0:
@@ -205,7 +183,7 @@ class Sine(_DeterministicRoad):
     phase: float = 0.0
 
     def __post_init__(self) -> None:
-        _set_floats(self, {"amplitude": _nonnegative, "frequency": _positive, "phase": _real})
+        _set_floats(self, {"amplitude": check_nonnegative, "frequency": check_positive, "phase": check_real})
 
     def height(self, t: ArrayLike) -> np.ndarray:
         return self.amplitude * np.sin(TWO_PI * self.frequency * _times(t) + self.phase)
@@ -247,8 +225,8 @@ class Chirp(_DeterministicRoad):
     _METHODS: ClassVar[tuple[str, ...]] = ("logarithmic", "linear")
 
     def __post_init__(self) -> None:
-        _set_floats(self, {"amplitude": _nonnegative, "f_start": _positive, "f_end": _positive,
-                           "sweep_time": _positive})
+        _set_floats(self, {"amplitude": check_nonnegative, "f_start": check_positive, "f_end": check_positive,
+                           "sweep_time": check_positive})
         if not isinstance(self.method, str):
             raise TypeError(f"method must be a str, got {self.method!r}")
         if self.method not in self._METHODS:
@@ -311,9 +289,9 @@ class Bump(_DeterministicRoad):
     def __init__(self, height: float = 0.05, length: float = 0.5, speed: float = 10.0,
                  start_distance: float = 5.0) -> None:
         object.__setattr__(self, "peak_height", _nonzero("height", height))
-        object.__setattr__(self, "length", _positive("length", length))
-        object.__setattr__(self, "speed", _positive("speed", speed))
-        object.__setattr__(self, "start_distance", _nonnegative("start_distance", start_distance))
+        object.__setattr__(self, "length", check_positive("length", length))
+        object.__setattr__(self, "speed", check_positive("speed", speed))
+        object.__setattr__(self, "start_distance", check_nonnegative("start_distance", start_distance))
 
     def __repr__(self) -> str:
         return (f"Bump(height={self.peak_height!r}, length={self.length!r}, "
@@ -371,8 +349,8 @@ class Step(_DeterministicRoad):
 
     def __init__(self, height: float = 0.05, time: float = 1.0, rise_time: float = 0.0) -> None:
         object.__setattr__(self, "step_height", _nonzero("height", height))
-        object.__setattr__(self, "time", _real("time", time))
-        object.__setattr__(self, "rise_time", _nonnegative("rise_time", rise_time))
+        object.__setattr__(self, "time", check_real("time", time))
+        object.__setattr__(self, "rise_time", check_nonnegative("rise_time", rise_time))
 
     def __repr__(self) -> str:
         return (f"Step(height={self.step_height!r}, time={self.time!r}, "
@@ -440,7 +418,7 @@ class HarmonicRoad(RoadRealisation):
             raise ValueError("frequencies must be >= 0")
         bins = None
         if self.period is not None:
-            period = _positive("period", self.period)
+            period = check_positive("period", self.period)
             object.__setattr__(self, "period", period)
             multiples = self.frequencies * period
             bins = np.rint(multiples).astype(np.int64)
@@ -573,8 +551,8 @@ class ISO8608(Road):
             raise ValueError(f"road_class must be one of {sorted(ISO8608_CLASS_GD)}, "
                              f"got {self.road_class!r}")
         object.__setattr__(self, "road_class", road_class)
-        _set_floats(self, {"speed": _positive, "n_min": _positive, "n_max": _positive,
-                           "waviness": _positive})
+        _set_floats(self, {"speed": check_positive, "n_min": check_positive, "n_max": check_positive,
+                           "waviness": check_positive})
         if self.n_min >= self.n_max:
             raise ValueError(f"n_min must be < n_max, got n_min={self.n_min!r}, "
                              f"n_max={self.n_max!r}")
@@ -685,7 +663,7 @@ class FromSamples(_DeterministicRoad):
             raise ValueError("distance must be strictly increasing")
         object.__setattr__(self, "distance", dist)
         object.__setattr__(self, "heights", heights)
-        object.__setattr__(self, "speed", _positive("speed", speed))
+        object.__setattr__(self, "speed", check_positive("speed", speed))
         slopes = np.diff(heights) / np.diff(dist)
         slopes.setflags(write=False)
         object.__setattr__(self, "_slopes", slopes)

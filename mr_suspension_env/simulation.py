@@ -29,6 +29,7 @@ __all__ = [
     "DEFAULT_REWARD_WEIGHTS",
     "OBSERVABLE_SIGNALS",
     "SuspensionTask",
+    "TaskDescription",
     "Simulation",
 ]
 
@@ -174,6 +175,38 @@ class SuspensionTask:
         """Raise unless a per-car road sequence has exactly n entries."""
         if isinstance(self.road, tuple) and len(self.road) != n:
             raise ValueError(f"road has {len(self.road)} entries but there are {n} cars")
+
+
+class TaskDescription:
+    """The public, read-only description of an env's task, for controllers and tools; a mixin
+    of both envs (each sets ``self.task``)."""
+
+    task: SuspensionTask
+
+    @property
+    def observation_names(self) -> tuple[str, ...]:
+        """Names of the observation entries, in order."""
+        return self.task.observation  # type: ignore[return-value]
+
+    @property
+    def params(self) -> QuarterCarParams:
+        """The plant's parameters (the nominal model for controllers)."""
+        return self.task.params
+
+    @property
+    def damper(self) -> Damper:
+        """The damper model."""
+        return self.task.damper
+
+    @property
+    def control_dt(self) -> float:
+        """Control period [s]."""
+        return self.task.control_dt
+
+    @property
+    def sim_dt(self) -> float:
+        """Physics (RK4) step [s]."""
+        return self.task.sim_dt
 
 
 class Simulation:

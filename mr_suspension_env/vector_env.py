@@ -17,14 +17,14 @@ from .env import _INFO_INDEX, INFO_SIGNALS, NON_FINITE_REWARD, REWARD_TERM_KEYS,
 from .episode import batch_episode_metrics
 from .params import QuarterCarParams
 from .roads import Road, make_road
-from .simulation import DEFAULT_OBSERVATION, Simulation, SuspensionTask, check_commands
+from .simulation import DEFAULT_OBSERVATION, Simulation, SuspensionTask, TaskDescription, check_commands
 
 __all__ = ["MRQuarterCarVectorEnv"]
 
 _INFO_ROWS = np.array(_INFO_INDEX, dtype=np.intp)
 
 
-class MRQuarterCarVectorEnv(VectorEnv):
+class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
     """``num_envs`` independent copies of :class:`MRQuarterCarEnv` in one batched simulation.
 
     Every sub-env follows exactly the single env's equations, road realisation and reward (sub-env
@@ -88,27 +88,6 @@ class MRQuarterCarVectorEnv(VectorEnv):
         self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
         self._every = np.ones(self.num_envs, dtype=np.bool_)
         self._started = False
-
-    @property
-    def observation_names(self) -> tuple[str, ...]:
-        """Names of the observation columns, in order."""
-        return self.task.observation
-
-    @property
-    def params(self) -> QuarterCarParams:
-        return self.task.params
-
-    @property
-    def damper(self) -> Damper:
-        return self.task.damper
-
-    @property
-    def control_dt(self) -> float:
-        return self.task.control_dt
-
-    @property
-    def sim_dt(self) -> float:
-        return self.task.sim_dt
 
     def _reset_cars(self, cars: NDArray[np.intp]) -> None:
         for car in cars:
