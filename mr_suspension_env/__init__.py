@@ -17,9 +17,7 @@ from .roads import ISO8608, Bump, Chirp, FromSamples, Road, Sine, Step, make_roa
 
 __version__ = "0.1.0"
 
-ENV_ID = "MRQuarterCar-v0"
-#: Registered episode length: 10 s at the default 5 ms control period.
-DEFAULT_MAX_EPISODE_STEPS = 2000
+from .env import DEFAULT_MAX_EPISODE_STEPS, ENV_ID  # noqa: E402
 
 __all__ = [
     "ENV_ID", "DEFAULT_MAX_EPISODE_STEPS", "make", "MRQuarterCarEnv", "MRQuarterCarVectorEnv",

@@ -291,10 +291,12 @@ def _advance_parallel(state, command, active, road, period, constants, signals, 
 
 
 def advance_batch(state, command, active, road, period, constants, signals, history,
-                  observation_index, observation, returns, flags) -> int:
-    """``advance_cars`` over all n cars (threaded for large batches); returns episodes ended."""
+                  observation_index, observation, returns, flags, parallel: bool = False) -> int:
+    """``advance_cars`` over all n cars; returns episodes ended. With ``parallel`` and at least
+    PARALLEL_THRESHOLD cars, blocks of cars go to numba's threads: faster on an idle machine,
+    much slower when other processes (an RL learner, say) compete for the cores."""
     n = state.shape[1]
-    if n >= PARALLEL_THRESHOLD:
+    if parallel and n >= PARALLEL_THRESHOLD:
         return _advance_parallel(state, command, active, road, period, constants, signals,
                                  history, observation_index, observation, returns, flags)
     return advance_cars(state, command, active, road, period, constants, signals, history,

@@ -8,7 +8,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
+from gymnasium import logger, spaces
 from numpy.typing import NDArray
 
 from .damper import Damper, PolynomialMRDamper
@@ -25,6 +25,10 @@ __all__ = ["MRQuarterCarEnv", "observation_space_for", "INFO_SIGNALS"]
 INFO_SIGNALS: tuple[str, ...] = ("body_acc", "deflection", "tire_force", "current", "road_height")
 _INFO_INDEX = [SIGNAL_INDEX[name] for name in INFO_SIGNALS]
 _pick_info = operator.itemgetter(*_INFO_INDEX)
+#: The TimeLimit of the registration: 10 s at the default 5 ms control period.
+DEFAULT_MAX_EPISODE_STEPS = 2000
+ENV_ID = "MRQuarterCar-v0"
+
 #: Reward of the step on which the state became non-finite (finite, so learners ingest no NaN).
 NON_FINITE_REWARD = -1.0e6
 REWARD_TERM_KEYS: tuple[str, ...] = tuple(f"reward_{name}" for name in COST_NAMES)
@@ -87,7 +91,8 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
 
     Truncation after ``duration`` seconds (10 s: 2000 steps at 5 ms). Termination only if the
     state becomes non-finite (``info["non_finite_state"]``); non-finite observation entries
-    are then returned as 0 and the reward is ``NON_FINITE_REWARD`` (-1e6).
+    are then returned as 0, the reward is ``NON_FINITE_REWARD`` (-1e6), reported as the term
+    ``info["reward_non_finite"]`` with the other terms 0.
 
     ## Arguments
 
@@ -136,9 +141,9 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
         self.action_space = spaces.Box(0.0, self.task.max_current, (1,), np.float32)
         self.observation_space = observation_space_for(self.task)
         self._sim = Simulation(self.task, 1)
-        self._weights = self.task.weights
         self._clipped = 0
         self._needs_reset = True
+        self._warned_time_limit = False
 
     @property
     def max_steps(self) -> int:
@@ -150,6 +155,13 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
         """Start an episode on a new road realisation. ``options={"road": Road or name}`` drives
         this episode on another road profile; other option keys raise ``ValueError``."""
         super().reset(seed=seed)
+        if self.spec is not None and self.spec.id == ENV_ID and not self._warned_time_limit:
+            self._warned_time_limit = True
+            if self.task.n_steps > DEFAULT_MAX_EPISODE_STEPS:
+                logger.warn(f"{ENV_ID} is registered with max_episode_steps="
+                            f"{DEFAULT_MAX_EPISODE_STEPS}, but this episode lasts {self.task.n_steps} "
+                            f"steps: unless gym.make got max_episode_steps={self.task.n_steps} (or "
+                            "mr_suspension_env.make was used), the TimeLimit ends it early")
         road = None
         if options:
             unknown = sorted(set(options) - {"road"})
@@ -188,10 +200,11 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
         terminated, truncated = sim.flags[:, 0].tolist()
         if ended:
             self._needs_reset = True
-            if terminated:
+            if terminated:  # the terms are NaN or inf: report the penalty as its own term
                 info["non_finite_state"] = True
                 observation = np.nan_to_num(observation, nan=0.0, posinf=0.0, neginf=0.0)
                 reward = NON_FINITE_REWARD
+                info.update(dict.fromkeys(REWARD_TERM_KEYS, 0.0), reward_non_finite=NON_FINITE_REWARD)
             info["episode_metrics"] = single_episode_metrics(sim)
         return observation, reward, terminated, truncated, info
 

@@ -52,7 +52,7 @@ class FrozenMapping(dict):
     def _read_only(self, *args: object, **kwargs: object) -> None:
         raise TypeError("this mapping is read-only")
 
-    __setitem__ = __delitem__ = clear = pop = popitem = setdefault = update = _read_only  # type: ignore[assignment]
+    __setitem__ = __delitem__ = __ior__ = clear = pop = popitem = setdefault = update = _read_only  # type: ignore[assignment]
 
     def __reduce__(self) -> tuple[type, tuple[dict]]:
         return FrozenMapping, (dict(self),)
@@ -119,6 +119,10 @@ class SuspensionTask:
             raise ValueError(f"duration ({duration!r} s) must be a whole multiple of control_dt "
                              f"({control_dt!r} s); their ratio is {steps!r}")
         set_(self, "n_steps", int(round(steps)))
+        tau = self.damper.time_constant
+        if 0.0 < tau < 0.5 * sim_dt:  # RK4 is unstable for the lag once sim_dt / tau > 2.785
+            raise ValueError(f"the damper's time_constant ({tau!r} s) must be 0 or >= sim_dt / 2 "
+                             f"({0.5 * sim_dt!r} s): RK4 cannot integrate a faster current lag")
         if isinstance(self.road, (Road, str)):
             set_(self, "road", make_road(self.road))
         elif isinstance(self.road, Sequence):
@@ -126,9 +130,13 @@ class SuspensionTask:
         else:
             raise TypeError(f"road must be a Road, a road name or a sequence of them, got {self.road!r}")
         set_(self, "observation", self._check_observation(self.observation))
-        set_(self, "observation_index", np.array([SIGNAL_INDEX[s] for s in self.observation], dtype=np.intp))
+        index = np.array([SIGNAL_INDEX[s] for s in self.observation], dtype=np.intp)
+        index.setflags(write=False)
+        set_(self, "observation_index", index)
         set_(self, "reward_weights", self._check_weights(self.reward_weights))
-        set_(self, "weights", np.array([self.reward_weights[k] for k in COST_NAMES]))
+        weights = np.array([self.reward_weights[k] for k in COST_NAMES])
+        weights.setflags(write=False)
+        set_(self, "weights", weights)
 
     @staticmethod
     def _check_observation(observation: Sequence[str]) -> tuple[str, ...]:
@@ -225,7 +233,8 @@ class Simulation:
     road : (n_samples, 2, n) float64, road height [m] and velocity [m/s] on the half-step grid
     """
 
-    def __init__(self, task: SuspensionTask, n: int, max_periods: int | None = None) -> None:
+    def __init__(self, task: SuspensionTask, n: int, max_periods: int | None = None,
+                 parallel: bool = False) -> None:
         if not isinstance(task, SuspensionTask):
             raise TypeError(f"task must be a SuspensionTask, got {type(task).__name__}")
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
@@ -243,6 +252,7 @@ class Simulation:
         self.returns = np.zeros((1 + N_COSTS, self.n))
         self.flags = np.zeros((2, self.n), dtype=np.bool_)
         self.constants = task.model.constants(task.sim_dt, task.n_sub, self.max_periods, task.weights)
+        self.parallel = bool(parallel)
         self._all = np.ones(self.n, dtype=np.bool_)
         self._synchronous = True  # every car at the same period
         self._obs_width = len(task.observation)
@@ -312,7 +322,8 @@ class Simulation:
                 keep = self.signals.copy()
             ended += advance_batch(
                 self.state, self.command, cars, self.road, period, self.constants, self.signals,
-                self.history, self.task.observation_index, observation, self.returns, self.flags)
+                self.history, self.task.observation_index, observation, self.returns, self.flags,
+                self.parallel)
             if keep is not None:  # the kernel rewrites some signal rows of every car: restore
                 idle = ~cars
                 self.signals[:, idle] = keep[:, idle]
@@ -330,10 +341,10 @@ class Simulation:
 
 
 @njit(cache=True)
-def _clip_into(actions: NDArray[np.floating], max_current: float, out: NDArray[np.float64],
-               clipped: NDArray[np.bool_]) -> int:
-    """out = actions[:, 0] clipped to [0, max_current], marking the clipped; returns the count
-    of non-finite actions (then out is incomplete)."""
+def _clip_into(actions: NDArray[np.floating], max_current: float, count_limit: float,
+               out: NDArray[np.float64], clipped: NDArray[np.bool_]) -> int:
+    """out = actions[:, 0] clipped to [0, max_current], marking those below 0 or above
+    count_limit as clipped; returns the count of non-finite actions (then out is incomplete)."""
     bad = 0
     for i in range(out.size):
         value = float(actions[i, 0])
@@ -341,7 +352,7 @@ def _clip_into(actions: NDArray[np.floating], max_current: float, out: NDArray[n
             bad += 1
         low = value < 0.0
         high = value > max_current
-        clipped[i] = low or high
+        clipped[i] = low or value > count_limit
         out[i] = 0.0 if low else (max_current if high else value)
     return bad
 
@@ -360,7 +371,7 @@ def check_commands(action: object, max_current: float, out: NDArray[np.float64])
         raise ValueError(f"actions must have shape {(n, 1)}, got {action.shape}")
     commands = np.empty(n)
     clipped = np.empty(n, dtype=np.bool_)
-    if _clip_into(action, float(max_current), commands, clipped):
+    if _clip_into(action, float(max_current), _count_limit(float(max_current)), commands, clipped):
         rows = np.flatnonzero(~np.isfinite(action[:, 0]))
         raise ValueError(f"actions must be finite (currents in A); sub-env(s) {rows[:10].tolist()} "
                          f"got {action[rows[:10], 0].tolist()}")
@@ -384,6 +395,12 @@ def check_command(action: object, max_current: float) -> tuple[float, bool]:
         raise ValueError(f"action must be finite (a current in A), got {value!r}")
     if value < 0.0:
         return 0.0, True
-    if value > max_current:
-        return max_current, True
+    if value > max_current:  # the action space's float32 high is not counted as clipped
+        return max_current, value > _count_limit(max_current)
     return value, False
+
+
+def _count_limit(max_current: float) -> float:
+    """Commands above this count as clipped: max_current, or its float32 image if that is larger
+    (an action at the action space's float32 ``high`` is in range)."""
+    return max(max_current, float(np.float32(max_current)))

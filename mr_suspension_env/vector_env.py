@@ -6,13 +6,14 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
+from gymnasium import logger, spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
 from .damper import Damper, PolynomialMRDamper
+from .env import DEFAULT_MAX_EPISODE_STEPS
 from .env import _INFO_INDEX, INFO_SIGNALS, NON_FINITE_REWARD, REWARD_TERM_KEYS, observation_space_for
 from .episode import batch_episode_metrics
 from .params import QuarterCarParams
@@ -38,6 +39,8 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
     inside the ending step and puts the last observation and info in ``final_obs`` /
     ``final_info``); ``road``: a Road or name for all, or a sequence of num_envs of them (e.g. one
     sine frequency per sub-env); the other keyword arguments are the single env's.
+    ``parallel=True`` spreads batches of >= 256 cars over numba's threads (faster on an idle
+    machine, much slower when other processes compete for the cores; off by default).
     Each sub-env draws its roads from its own generator, seeded ``seed + i`` by ``reset(seed)``.
     """
 
@@ -50,7 +53,7 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
                  control_dt: float = 0.005, duration: float = 10.0,
                  observation: Sequence[str] = DEFAULT_OBSERVATION,
                  reward_weights: Mapping[str, float] | None = None,
-                 render_mode: str | None = None) -> None:
+                 render_mode: str | None = None, parallel: bool = False) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
         if render_mode is not None:
@@ -74,6 +77,11 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
             if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) \
                     or max_episode_steps < 1:
                 raise ValueError(f"max_episode_steps must be a positive int or None, got {max_episode_steps!r}")
+            if int(max_episode_steps) == DEFAULT_MAX_EPISODE_STEPS < self.max_steps:
+                logger.warn(f"max_episode_steps={max_episode_steps} (the registered value, which "
+                            f"gym.make_vec passes on) ends episodes before duration={duration} s "
+                            f"({self.max_steps} steps): pass max_episode_steps={self.max_steps} if "
+                            "that is not what you want")
             self.max_steps = min(self.max_steps, int(max_episode_steps))
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.autoreset_mode = mode
@@ -82,7 +90,9 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
         self.single_observation_space = observation_space_for(self.task)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self._sim = Simulation(self.task, self.num_envs, self.max_steps)
+        if not isinstance(parallel, bool):
+            raise TypeError(f"parallel must be a bool, got {parallel!r}")
+        self._sim = Simulation(self.task, self.num_envs, self.max_steps, parallel=parallel)
         self._rngs = [seeding.np_random()[0] for _ in range(self.num_envs)]
         self._clipped = np.zeros(self.num_envs, dtype=np.int64)
         self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
@@ -96,19 +106,20 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
 
     def reset(self, *, seed: int | Sequence[int | None] | None = None,
               options: dict[str, Any] | None = None) -> tuple[NDArray[np.float32], dict[str, Any]]:
-        """Reset every sub-env; ``seed`` an int (sub-env i gets seed + i) or one seed per sub-env."""
+        """Reset every sub-env. ``seed``: an int (sub-env i gets seed + i), one seed per sub-env,
+        or None: every sub-env keeps drawing from its generator (fresh entropy on first use)."""
         if options:
             raise ValueError(f"MRQuarterCarVectorEnv.reset takes no options, got {sorted(options)}")
-        if seed is None or isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            super().reset(seed=None if seed is None else int(seed))
-            seeds: list[int | None] = ([None] * self.num_envs if seed is None
-                                       else [int(seed) + i for i in range(self.num_envs)])
-        elif isinstance(seed, Sequence) and len(seed) == self.num_envs:
+        if seed is None:
+            super().reset(seed=None)  # each sub-env keeps its generator (as a single env does)
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)):
+            super().reset(seed=int(seed))
+            self._rngs = [seeding.np_random(int(seed) + i)[0] for i in range(self.num_envs)]
+        elif isinstance(seed, Sequence) and not isinstance(seed, str) and len(seed) == self.num_envs:
             super().reset(seed=None)
-            seeds = list(seed)
+            self._rngs = [seeding.np_random(None if s is None else int(s))[0] for s in seed]
         else:
             raise ValueError(f"seed must be None, an int or a sequence of {self.num_envs} seeds, got {seed!r}")
-        self._rngs = [seeding.np_random(s)[0] for s in seeds]
         self._reset_cars(np.arange(self.num_envs))
         self._autoreset[:] = False
         self._started = True
@@ -153,8 +164,11 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
         info["_clipped_actions"] = active
         done = terminated | truncated if ended else np.zeros(self.num_envs, dtype=np.bool_)
         if ended:
-            if terminated.any():
+            if terminated.any():  # the penalty is its own term; the NaN terms become 0
                 rewards[terminated] = NON_FINITE_REWARD
+                returns[1:, terminated] = 0.0
+                info["reward_non_finite"] = np.where(terminated, NON_FINITE_REWARD, 0.0)
+                info["_reward_non_finite"] = terminated.copy()
                 observation[terminated] = np.nan_to_num(observation[terminated], nan=0.0,
                                                         posinf=0.0, neginf=0.0)
                 info["non_finite_state"] = terminated.copy()

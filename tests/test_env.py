@@ -180,6 +180,29 @@ def test_termination_only_on_non_finite_state() -> None:
             break
     assert terminated and not truncated and info["non_finite_state"] is True
     assert reward == NON_FINITE_REWARD and np.all(np.isfinite(obs))
+    assert sum(info[key] for key in (*REWARD_TERM_KEYS, "reward_non_finite")) == reward
+
+
+def test_fast_current_lag_is_refused() -> None:
+    with pytest.raises(ValueError, match="time_constant"):
+        MRQuarterCarEnv(damper=PolynomialMRDamper(time_constant=1e-4))  # sim_dt 1 ms
+
+
+def test_task_is_read_only() -> None:
+    env = MRQuarterCarEnv()
+    with pytest.raises(ValueError):
+        env.task.observation_index[0] = 13
+    with pytest.raises(ValueError):
+        env.task.weights[0] = 0.0
+    with pytest.raises(TypeError):
+        env.task.reward_weights |= {"comfort": 0.0}
+
+
+def test_action_at_the_float32_high_is_not_counted_as_clipped() -> None:
+    env = MRQuarterCarEnv(damper=PolynomialMRDamper(max_current=2.9))
+    env.reset(seed=0)
+    *_, info = env.step(np.array([env.action_space.high[0]], np.float32))  # 2.9000000953...
+    assert info["action_clipped"] is False and info["current"] == 2.9
 
 
 def test_action_clipping_is_counted() -> None:

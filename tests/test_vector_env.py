@@ -117,6 +117,17 @@ def test_max_episode_steps_shorter_than_duration() -> None:
     assert truncations == [False] * 4 + [True]
 
 
+def test_unseeded_reset_keeps_each_sub_env_generator() -> None:
+    vec = MRQuarterCarVectorEnv(3, duration=0.1)
+    vec.reset(seed=5)
+    _, info = vec.reset()
+    for i in range(3):
+        single = MRQuarterCarEnv(duration=0.1)
+        single.reset(seed=5 + i)
+        _, single_info = single.reset()
+        assert info["road_height"][i] == single_info["road_height"]
+
+
 def test_seed_list_and_reproducibility() -> None:
     a = MRQuarterCarVectorEnv(3, duration=0.5)
     b = MRQuarterCarVectorEnv(3, duration=0.5)
