@@ -16,8 +16,6 @@ import time
 from collections.abc import Callable, Sequence
 
 import gymnasium as gym
-import numpy as np
-
 import mr_suspension_env  # noqa: F401  (registers the env)
 
 FAST = {"sim_dt": 0.001, "control_dt": 0.001, "duration": 10.0, "max_episode_steps": 10_000}
@@ -75,17 +73,27 @@ def main(argv: Sequence[str] | None = None) -> dict[str, float]:
                    args.repeats)
     native = _best(lambda: vector_env_rate(
         lambda: gym.make_vec("MRQuarterCar-v0", num_envs=n, **FAST), args.vector_steps), args.repeats)
+    threaded = _best(lambda: vector_env_rate(
+        lambda: gym.make_vec("MRQuarterCar-v0", num_envs=n, parallel=True, **FAST), args.vector_steps),
+        args.repeats)
+    # whole 1 s episodes, so that the autoreset of all N cars (new road realisations) is counted
+    episodes = _best(lambda: vector_env_rate(
+        lambda: gym.make_vec("MRQuarterCar-v0", num_envs=n, **{**FAST, "duration": 1.0,
+                                                                "max_episode_steps": 1000}),
+        3000), 1)
     sync = _best(lambda: vector_env_rate(
         lambda: gym.make_vec("MRQuarterCar-v0", num_envs=n, vectorization_mode="sync", **FAST),
         max(args.vector_steps // 25, 4)), args.repeats)
 
-    figures = {"pendulum": pendulum, "single": single, "native_vector": native, "sync_vector": sync}
+    figures = {"pendulum": pendulum, "single": single, "native_vector": native,
+               "native_vector_threaded": threaded, "native_vector_with_resets": episodes, "sync_vector": sync}
     print(f"steps/s, best of {args.repeats} (sim_dt = control_dt = 1 ms, pre-generated actions)")
     print(f"  gym.make('Pendulum-v1')                 {pendulum:14,.0f}")
     print(f"  gym.make('MRQuarterCar-v0')             {single:14,.0f}   {single / pendulum:6.2f} x Pendulum   (target >= 1.0)")
     print(f"  native vector env, N = {n:<5d}           {native:14,.0f}   {native / single:6.1f} x single     (target >= 100)")
     print(f"  SyncVectorEnv of {n} single envs      {sync:14,.0f}   {native / sync:6.1f} x: native / sync (target >= 50)")
-    np.set_printoptions()
+    print(f"  native, parallel=True (threads)        {threaded:14,.0f}   {threaded / single:6.1f} x single")
+    print(f"  native, 1 s episodes incl. resets      {episodes:14,.0f}   {episodes / single:6.1f} x single")
     return figures
 
 

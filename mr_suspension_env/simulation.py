@@ -259,22 +259,34 @@ class Simulation:
 
     def reset_car(self, car: int, rng: np.random.Generator, road: Road | None = None) -> None:
         """Start car ``car`` at rest on a fresh realisation of its road drawn from ``rng``."""
+        self.reset_cars(np.array([car]), [rng], road)
+
+    def reset_cars(self, cars: NDArray[np.intp], rngs: Sequence[np.random.Generator],
+                   road: Road | None = None) -> None:
+        """Start ``cars`` at rest, each on a fresh realisation of its road (``road`` overrides
+        the task's) drawn from its generator in ``rngs`` (one per car, in order)."""
         task = self.task
-        profile = task.road_for(car) if road is None else road
-        realisation = profile.realise(rng, task.duration)
-        height, velocity = realisation.sample(0.0, 0.5 * task.sim_dt, task.n_samples)
-        self.road[:, 0, car] = height
-        self.road[:, 1, car] = velocity
-        self.state[:, car] = task.model.initial_state(1, height[0])[:, 0]
-        self.command[car] = 0.0
-        self.step_index[car] = 0
-        self._synchronous = self.n == 1 or bool(self.step_index.min() == self.step_index.max())
-        self.returns[:, car] = 0.0
-        self.flags[:, car] = False
-        self.history[:, car] = 0.0
-        row = task.model.signals(self.state[:, car], height[0], velocity[0])
+        cars = np.asarray(cars, dtype=np.intp)
+        block = np.empty((cars.size, 2, task.n_samples))  # car-major: contiguous writes
+        for k, (car, rng) in enumerate(zip(cars, rngs, strict=True)):
+            profile = task.road_for(int(car)) if road is None else road
+            realisation = profile.realise(rng, task.duration)
+            block[k, 0], block[k, 1] = realisation.sample(0.0, 0.5 * task.sim_dt, task.n_samples)
+        if cars.size == self.n and np.array_equal(cars, np.arange(self.n)):
+            self.road[...] = block.transpose(2, 1, 0)  # one transposing pass
+        else:
+            self.road[:, :, cars] = block.transpose(2, 1, 0)
+        start_height, start_velocity = block[:, 0, 0], block[:, 1, 0]
+        self.state[:, cars] = task.model.initial_state(cars.size, start_height)
+        self.command[cars] = 0.0
+        self.step_index[cars] = 0
+        self.returns[:, cars] = 0.0
+        self.flags[:, cars] = False
+        # (the history needs no clearing: an episode only reads the rows it has written)
+        row = task.model.signals(self.state[:, cars], start_height, start_velocity)
         for k, name in enumerate(SIGNAL_NAMES):
-            self.signals[k, car] = row[name]
+            self.signals[k, cars] = row[name]
+        self._synchronous = self.n == 1 or bool(self.step_index.min() == self.step_index.max())
 
     def observation(self) -> NDArray[np.float32]:
         """(n, k) float32 observations of the current signals (a new array)."""

@@ -100,9 +100,8 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
         self._started = False
 
     def _reset_cars(self, cars: NDArray[np.intp]) -> None:
-        for car in cars:
-            self._sim.reset_car(int(car), self._rngs[car])
-            self._clipped[car] = 0
+        self._sim.reset_cars(cars, [self._rngs[car] for car in cars])
+        self._clipped[cars] = 0
 
     def reset(self, *, seed: int | Sequence[int | None] | None = None,
               options: dict[str, Any] | None = None) -> tuple[NDArray[np.float32], dict[str, Any]]:
