@@ -59,41 +59,17 @@ _V_FIT = 2 * N_COEFFS
 TABLE_SIZE = 2 * N_COEFFS + 1
 
 
-@njit(cache=True)
-def _horner(coeffs_start: int, v: float, table: NDArray[np.float64]) -> tuple[float, float]:
-    """Value and derivative of sum_k table[start + k] v^k (k = 0..6) by Horner's rule."""
-    value = 0.0
-    slope = 0.0
-    for k in range(N_COEFFS - 1, -1, -1):
-        slope = slope * v + value
-        value = value * v + table[coeffs_start + k]
-    return value, slope
-
-
-@njit(cache=True)
-def damper_parts(v: float, table: NDArray[np.float64]) -> tuple[float, float, float, float]:
-    """A(v), B(v), dA/dv, dB/dv of F = A + I B: eq. (3), linear beyond +-v_fit.
-
-    (10) dF/dv = dA/dv + I dB/dv,   (11) dF/dI = B(v).
-    """
-    v_fit = table[_V_FIT]
-    edge = min(max(v, -v_fit), v_fit)
-    a_val, a_slope = _horner(0, edge, table)
-    b_val, b_slope = _horner(N_COEFFS, edge, table)
-    beyond = v - edge  # 0 inside the fitted range
-    return a_val + a_slope * beyond, b_val + b_slope * beyond, a_slope, b_slope
-
-
 @njit(cache=True, inline="always")
-def damper_force(v: float, current: float, table: NDArray[np.float64]) -> float:
-    """F(v, I) [N], eq. (3): the hot path of the dynamics core and of ``Damper.force``.
+def damper_parts(v: float, table: NDArray[np.float64]) -> tuple[float, float, float, float]:
+    """A(v), B(v), dA/dv, dB/dv of F = A + I B: eq. (3), continued linearly beyond +-v_fit.
 
-    The same numbers as ``damper_parts`` (to rounding), written for speed: Estrin's scheme (a
-    shorter chain of dependent operations than Horner's) and no branches.
+    (10) dF/dv = dA/dv + I dB/dv,   (11) dF/dI = B(v). Estrin's scheme (a shorter chain of
+    dependent operations than Horner's, which matters inside RK4) and selects instead of
+    branches, so that batch loops vectorise.
     """
     v_fit = table[_V_FIT]
-    edge = v if v < v_fit else v_fit          # clamp to [-v_fit, v_fit] with selects, not
-    edge = edge if edge > -v_fit else -v_fit  # branches, so that batch loops vectorise
+    edge = v if v < v_fit else v_fit          # clamp to [-v_fit, v_fit]
+    edge = edge if edge > -v_fit else -v_fit
     beyond = v - edge                         # 0 inside the fitted range
     e2 = edge * edge
     e4 = e2 * e2
@@ -105,15 +81,22 @@ def damper_force(v: float, current: float, table: NDArray[np.float64]) -> float:
                + e4 * (5.0 * table[5] + 6.0 * table[6] * edge))
     b_slope = ((table[8] + 2.0 * table[9] * edge) + e2 * (3.0 * table[10] + 4.0 * table[11] * edge)
                + e4 * (5.0 * table[12] + 6.0 * table[13] * edge))
-    return (a_val + a_slope * beyond) + current * (b_val + b_slope * beyond)
+    return a_val + a_slope * beyond, b_val + b_slope * beyond, a_slope, b_slope
+
+
+@njit(cache=True, inline="always")
+def damper_force(v: float, current: float, table: NDArray[np.float64]) -> float:
+    """F(v, I) [N], eq. (3)."""
+    a_val, b_val, _, _ = damper_parts(v, table)
+    return a_val + current * b_val
 
 
 @njit(cache=True)
 def _evaluate(v: NDArray[np.float64], current: NDArray[np.float64], table: NDArray[np.float64],
               force: NDArray[np.float64], d_dv: NDArray[np.float64], d_di: NDArray[np.float64]) -> None:
     for i in range(v.size):
-        _, b_val, a_slope, b_slope = damper_parts(v[i], table)
-        force[i] = damper_force(v[i], current[i], table)
+        a_val, b_val, a_slope, b_slope = damper_parts(v[i], table)
+        force[i] = a_val + current[i] * b_val
         d_dv[i] = a_slope + current[i] * b_slope
         d_di[i] = b_val
 

@@ -586,19 +586,24 @@ class ISO8608(Road):
 
     def variance(self) -> float:
         """Variance of the band-limited road, the integral of Gd over [n_min, n_max] [m^2]."""
-        w, n0, lo, hi = self.waviness, ISO8608_N0, self.n_min, self.n_max
+        return float(self.band_power(np.array([self.n_min]), np.array([self.n_max]))[0])
+
+    def band_power(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """Integrals of Gd over the spatial bands [lo, hi] [m^2] (closed form, vectorised)."""
+        w, n0 = self.waviness, ISO8608_N0
         if w == 1.0:
-            return self.gd_n0 * n0 * math.log(hi / lo)
+            return self.gd_n0 * n0 * np.log(hi / lo)
         return self.gd_n0 * n0**w * (hi ** (1.0 - w) - lo ** (1.0 - w)) / (1.0 - w)
 
     def realise(self, rng: np.random.Generator | None, duration: float) -> HarmonicRoad:
         """One realisation with period ``duration`` [s], by harmonic superposition.
 
         Spatial frequencies n_i = i dn, dn = 1 / (V duration), for all integers i with
-        n_min <= n_i <= n_max; amplitudes A_i = sqrt(2 Gd(n_i) dn); phases uniform on
-        [0, 2 pi) from ``rng``; temporal frequencies f_i = n_i V = i / duration. The returned
-        road is periodic with period ``duration``, and its mean-square height over one period
-        is exactly sum_i Gd(n_i) dn (a Riemann sum of :meth:`variance`).
+        n_min <= n_i <= n_max; amplitudes A_i = sqrt(2 P_i), P_i the integral of Gd over the
+        harmonic's bin [n_i - dn/2, n_i + dn/2] (the first bin from n_min, the last to n_max);
+        phases uniform on [0, 2 pi) from ``rng``; temporal frequencies f_i = n_i V = i / duration.
+        The returned road is periodic with period ``duration``, and its mean-square height over
+        one period is exactly :meth:`variance`, the integral of Gd over the band.
 
         Raises
         ------
@@ -620,7 +625,12 @@ class ISO8608(Road):
                 f"{self.speed} m/s: no harmonic in the band (need a spatial resolution "
                 f"1 / (speed * duration) <= n_max - n_min)")
         index, n = index[keep], n[keep]
-        amplitudes = np.sqrt(2.0 * self.displacement_psd(n) * dn)
+        # Each harmonic carries the power of its bin [n_i - dn/2, n_i + dn/2], the first and last
+        # bins stretched to n_min and n_max: the realisation's variance is the band's exactly
+        # (a plain sqrt(2 Gd(n_i) dn) would drop the band below the first harmonic, a large
+        # share of the variance on short episodes at low speed).
+        edges = np.concatenate([[self.n_min], n[:-1] + 0.5 * dn, [self.n_max]])
+        amplitudes = np.sqrt(2.0 * self.band_power(edges[:-1], edges[1:]))
         phases = rng.uniform(0.0, TWO_PI, size=index.size)
         return HarmonicRoad(amplitudes, index / period, phases, period=period)
 

@@ -117,15 +117,19 @@ def band_limited_variance(name: str, p: QuarterCarParams = TABLE1, c: float = IS
 def harmonic_variance(name: str, period: float, p: QuarterCarParams = TABLE1,
                       c: float = ISO_C) -> float:
     """sum_i |H(f_i)|^2 A_i^2 / 2 over the harmonics f_i = i / period of the band, A_i^2 / 2 =
-    G(f_i) / period (harmonic superposition, domain.md): the exact steady-state mean square
-    (over one period, or in expectation over the random phases at any time)."""
+    the power of G over the harmonic's bin [f_i - df/2, f_i + df/2] (the first from the band's
+    lower edge, the last to its upper edge): the exact steady-state mean square (over one
+    period, or in expectation over the random phases at any time)."""
     i = np.arange(math.ceil(BAND[0] * period - 1e-9), math.floor(BAND[1] * period + 1e-9) + 1)
     f = i / period
+    edges = np.concatenate([[BAND[0]], f[:-1] + 0.5 / period, [BAND[1]]])
+    # integral of G(f) = Gd(n0) (f / (V n0))^-2 / V over [a, b], in closed form
+    power = GD_C * (SPEED * N0) ** 2 / SPEED * (1.0 / edges[:-1] - 1.0 / edges[1:])
     # the realisation the simulation uses has exactly these harmonics
     real = ISO_ROAD.realise(np.random.default_rng(0), period)
     np.testing.assert_allclose(real.frequencies, f, rtol=1e-12)
-    np.testing.assert_allclose(real.amplitudes**2 / 2, road_psd(f) / period, rtol=1e-12)
-    return float(np.sum(np.abs(transfer_functions(p, c, f)[name]) ** 2 * road_psd(f) / period))
+    np.testing.assert_allclose(real.amplitudes**2 / 2, power, rtol=1e-12)
+    return float(np.sum(np.abs(transfer_functions(p, c, f)[name]) ** 2 * power))
 
 
 def white_g0(gd: float = GD_C, speed: float = SPEED) -> float:
@@ -161,9 +165,11 @@ def test_closed_form_is_a_close_upper_bound_of_the_band_limited_expectation() ->
         # (acc) and 1/f^3 (deflection) above it. The missing part adds: the closed form is larger, by
         # 0.032 % (acc) and 0.025 % (deflection) on the RMS for Table 1 - "a few %" at most.
         assert 0.0 < bias < 0.02, (name, bias)
-        # the realisation's harmonic grid (spacing 1/30 Hz here) reproduces the integral
-        # (Riemann sum over resonances 0.5 Hz and 6 Hz wide): 2.6e-5 relative at most
-        assert harmonic_variance(name, 30.0) == pytest.approx(band, rel=1e-4)
+        # the realisation's harmonic grid (spacing df = 1/30 Hz here, each harmonic carrying its
+        # bin's road power) reproduces the integral up to the variation of |H|^2 inside a bin:
+        # about df^2 / (12 gamma^2) at a resonance of half-width gamma (body mode: gamma ~ 0.35
+        # Hz gives 8e-4 at the peak, less on average); measured 1.7e-4. Tolerance 1e-3.
+        assert harmonic_variance(name, 30.0) == pytest.approx(band, rel=1e-3)
 
 
 def test_iso_road_periodic_steady_state_is_exact() -> None:

@@ -199,14 +199,18 @@ def test_realisation_variance_matches_band_integral() -> None:
     assert np.mean(z**2) == pytest.approx(real.rms**2, rel=1e-10)
     analytic = road.gd_n0 * ISO8608_N0**2 * (1.0 / road.n_min - 1.0 / road.n_max)
     assert road.variance() == pytest.approx(analytic, rel=1e-14)
-    # sum Gd(n_i) dn is a Riemann sum of a decreasing function on the grid n_i = i dn inside
-    # [n_min, n_max]; it differs from the integral by at most dn (Gd(n_min - dn) + Gd(n_max - dn))
-    # <= 2 dn Gd(n_min - dn): here 0.46 % of the variance.
-    dn = 1.0 / (road.speed * duration)
-    tol = 2.0 * dn * float(road.displacement_psd(road.n_min - dn))
-    assert abs(np.mean(z**2) - analytic) <= tol
-    assert tol < 0.01 * analytic
+    # Each harmonic carries the power of its bin and the bins tile [n_min, n_max]: the mean
+    # square over one period is the band integral up to rounding.
+    assert np.mean(z**2) == pytest.approx(analytic, rel=1e-9)
     assert math.sqrt(analytic) == pytest.approx(0.0152, abs=2e-4)  # class C: about 15 mm
+
+
+def test_short_slow_episode_keeps_the_band_power() -> None:
+    """10 s at 36 km/h: dn = 0.01 cycles/m, the first harmonic at 0.02 > n_min = 0.011; the band
+    below it still counts (lumped into the first harmonic), so the variance is the band's."""
+    road = ISO8608("C", 10.0)
+    real = road.realise(rng(0), 10.0)
+    assert real.rms**2 == pytest.approx(road.variance(), rel=1e-12)
 
 
 @pytest.mark.parametrize("waviness", [1.0, 2.5])

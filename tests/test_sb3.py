@@ -1,0 +1,325 @@
+"""Stable-Baselines3 agent: the VecEnv adapter, the training command, the policy, the shipped agent."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from stable_baselines3 import SAC  # noqa: E402
+from stable_baselines3.common.evaluation import evaluate_policy  # noqa: E402
+from stable_baselines3.common.monitor import Monitor  # noqa: E402
+from stable_baselines3.common.vec_env import (DummyVecEnv, VecCheckNan, VecEnv, VecFrameStack,  # noqa: E402
+                                              VecMonitor, VecNormalize)
+from stable_baselines3.common.vec_env.util import obs_space_info  # noqa: E402
+
+from benchmarks import train_agent  # noqa: E402
+from benchmarks.sb3_vec_env import (SB3VecEnvAdapter, action_to_current, current_to_action,  # noqa: E402
+                                    training_roads)
+from controllers.sb3_agent import DEFAULT_AGENT_DIR, SB3AgentPolicy  # noqa: E402
+from mr_suspension_env.env import MRQuarterCarEnv  # noqa: E402
+from mr_suspension_env.evaluation import (EVALUATION_SEED_BASE, ROAD_CASES, TRAINING_SEED_LIMIT,  # noqa: E402
+                                          evaluate_policy_on_suite)
+from mr_suspension_env.vector_env import MRQuarterCarVectorEnv  # noqa: E402
+
+SHORT = {"duration": 0.1}  # 20 steps of 5 ms
+
+
+# ------------------------------------------------------------------------------------ adapter
+
+def test_adapter_is_a_vecenv_with_single_env_spaces_and_unit_actions():
+    env = SB3VecEnvAdapter(4, **SHORT)
+    assert isinstance(env, VecEnv) and env.num_envs == 4
+    single = MRQuarterCarEnv()
+    assert env.observation_space == single.observation_space
+    assert env.action_space.shape == (1,) and env.action_space.low[0] == -1.0 and env.action_space.high[0] == 1.0
+    keys, shapes, dtypes = obs_space_info(env.observation_space)
+    assert shapes[None] == (6,) and dtypes[None] == np.float32
+    assert env.get_attr("observation_names") == [single.observation_names] * 4
+    assert env.get_attr("control_dt", [1]) == [0.005]
+    assert [r.road_class for r in env.get_attr("road")] == ["B", "C", "D", "B"]
+    assert env.env_is_wrapped(Monitor) == [False] * 4
+    assert env.render_mode is None
+    with pytest.raises(ValueError, match="subset"):
+        env.set_attr("foo", 1, indices=[0])
+    env.set_attr("foo", 1)
+    assert env.get_attr("foo") == [1] * 4
+
+
+def test_action_mapping():
+    assert np.allclose(action_to_current([[-1.0], [0.0], [1.0], [-5.0], [5.0]], 3.0).ravel(), [0, 1.5, 3, 0, 3])
+    currents = np.linspace(0.0, 3.0, 7)
+    assert np.allclose(action_to_current(current_to_action(currents, 3.0), 3.0), currents, atol=1e-6)
+    env = SB3VecEnvAdapter(3, road="iso-C", **SHORT)
+    env.reset()
+    _, _, _, infos = env.step(np.array([[-1.0], [0.0], [1.0]], np.float32))
+    assert [info["current"] for info in infos] == pytest.approx([0.0, 1.5, 3.0])
+    assert not any(info["action_clipped"] for info in infos)
+
+
+def test_training_roads_cover_classes_and_speeds():
+    roads = training_roads(16)
+    assert {r.road_class for r in roads} == {"B", "C", "D"}
+    speeds = sorted({r.speed for r in roads})
+    assert speeds[0] == 10.0 and speeds[-1] == 30.0 and len(speeds) == 6
+    assert training_roads(1)[0].speed == 10.0
+
+
+def test_terminal_observation_dones_and_truncation_match_the_single_env():
+    n, seed = 3, 123
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, size=(45, n, 1)).astype(np.float32)
+    env = SB3VecEnvAdapter(n, road="iso-D-72", **SHORT)
+    env.seed(seed)
+    first = env.reset()
+    steps = [env.step(a) for a in actions]
+    for i in range(n):
+        single = MRQuarterCarEnv(road="iso-D-72", **SHORT)
+        obs, _ = single.reset(seed=seed + i)
+        assert np.array_equal(obs, first[i])
+        for k, (vobs, vrew, vdone, vinfo) in enumerate(steps):
+            obs, reward, terminated, truncated, info = single.step(action_to_current(actions[k, i], 3.0))
+            assert vrew[i] == pytest.approx(reward, rel=1e-6)
+            assert bool(vdone[i]) == (terminated or truncated)
+            assert vinfo[i]["body_acc"] == info["body_acc"]
+            if terminated or truncated:
+                assert np.array_equal(vinfo[i]["terminal_observation"], obs)
+                assert vinfo[i]["TimeLimit.truncated"] is (truncated and not terminated) is True
+                metrics = vinfo[i]["episode_metrics"]
+                assert metrics["dlc"] == pytest.approx(info["episode_metrics"]["dlc"])
+                assert metrics["comfort_class"] == info["episode_metrics"]["comfort_class"]
+                obs, _ = single.reset()       # the sub-env's next episode: same generator
+                assert np.array_equal(vobs[i], obs)
+            else:
+                assert "terminal_observation" not in vinfo[i] and "TimeLimit.truncated" not in vinfo[i]
+                assert "episode_metrics" not in vinfo[i]
+                assert np.array_equal(vobs[i], obs)
+    dones = np.array([s[2] for s in steps])
+    assert dones[19].all() and dones[39].all() and dones.sum() == 2 * n
+
+
+def test_infos_are_python_scalars_per_env():
+    env = SB3VecEnvAdapter(2, **SHORT)
+    env.reset()
+    _, rewards, dones, infos = env.step(np.zeros((2, 1), np.float32))
+    assert isinstance(infos, list) and len(infos) == 2 and rewards.dtype == np.float32
+    for info in infos:
+        for key in ("body_acc", "deflection", "tire_force", "current", "road_height", "time",
+                    "reward_comfort", "reward_road_holding", "reward_working_space", "reward_effort"):
+            assert type(info[key]) is float, key
+        assert sum(info[f"reward_{t}"] for t in ("comfort", "road_holding", "working_space", "effort")) \
+            == pytest.approx(rewards[list(infos).index(info)], rel=1e-5)
+
+
+def test_max_episode_steps_truncates():
+    env = SB3VecEnvAdapter(2, max_episode_steps=5, **SHORT)
+    env.reset()
+    for k in range(5):
+        _, _, dones, infos = env.step(np.zeros((2, 1), np.float32))
+    assert dones.all() and all(info["TimeLimit.truncated"] for info in infos)
+
+
+def _rollout(env: SB3VecEnvAdapter, steps: int = 5) -> np.ndarray:
+    return np.array([env.step(np.full((env.num_envs, 1), 0.3, np.float32))[0] for _ in range(steps)])
+
+
+def test_seeding_same_seed_same_observations_applied_at_next_reset():
+    a, b, c = (SB3VecEnvAdapter(3, **SHORT) for _ in range(3))
+    assert a.seed(7) == [7, 8, 9]
+    b.seed(7)
+    a.reset(), b.reset()
+    assert np.array_equal(_rollout(a), _rollout(b))
+    # a later seed() does not change the running episode; it applies at the next reset
+    a.seed(99)
+    c.seed(7)
+    c.reset()
+    _rollout(c)
+    assert np.array_equal(_rollout(a), _rollout(c))
+    first = a.reset()
+    d = SB3VecEnvAdapter(3, **SHORT)
+    d.seed(99)
+    assert np.array_equal(first, d.reset())
+    assert np.array_equal(_rollout(a), _rollout(d))
+    e = SB3VecEnvAdapter(3, **SHORT)
+    e.seed(100)
+    e.reset()
+    assert not np.array_equal(_rollout(e), _rollout(d))
+    # a reset without a new seed stays reproducible (seed + num_envs)
+    a.reset(), d.reset()
+    assert np.array_equal(_rollout(a), _rollout(d))
+
+
+def test_adapter_accepts_a_same_step_vector_env_only():
+    from gymnasium.vector import AutoresetMode
+
+    with pytest.raises(ValueError, match="SAME_STEP"):
+        SB3VecEnvAdapter(MRQuarterCarVectorEnv(2))
+    env = SB3VecEnvAdapter(MRQuarterCarVectorEnv(2, autoreset_mode=AutoresetMode.SAME_STEP, **SHORT))
+    assert env.num_envs == 2
+    with pytest.raises(ValueError, match="reward_scale"):
+        SB3VecEnvAdapter(2, reward_scale=[1.0], **SHORT)
+
+
+def test_reward_scale_road():
+    env = SB3VecEnvAdapter(2, road=["iso-C-72", "iso-D-36"], reward_scale="road", **SHORT)
+    assert env.reward_scale.tolist() == pytest.approx([1.0, 0.5])
+    env.seed(1)
+    env.reset()
+    _, rewards, _, infos = env.step(np.zeros((2, 1), np.float32))
+    raw = sum(infos[1][f"reward_{t}"] for t in ("comfort", "road_holding", "working_space", "effort"))
+    assert rewards[1] == pytest.approx(0.5 * raw, rel=1e-5)
+
+
+def test_sb3_wrappers_and_checks_work_on_the_adapter():
+    env = VecCheckNan(VecFrameStack(VecNormalize(VecMonitor(SB3VecEnvAdapter(2, **SHORT))), 2),
+                      raise_exception=True)
+    env.seed(3)
+    obs = env.reset()
+    assert obs.shape == (2, 12)
+    for _ in range(25):
+        obs, rewards, dones, infos = env.step(np.zeros((2, 1), np.float32))
+    assert any("episode" in info for info in infos) or env.venv.venv.venv.episode_count >= 2
+    model = SAC("MlpPolicy", VecMonitor(SB3VecEnvAdapter(2, **SHORT)), policy_kwargs={"net_arch": [8]},
+                learning_starts=10, buffer_size=200, batch_size=16, seed=0, device="cpu")
+    model.learn(60)
+    mean, _ = evaluate_policy(model, model.get_env(), n_eval_episodes=2)
+    assert math.isfinite(mean)
+
+
+# --------------------------------------------------------------------------------- training
+
+TINY = ["--total-steps", "200", "--num-envs", "2", "--eval-envs", "2", "--eval-freq", "100",
+        "--checkpoint-freq", "100", "--learning-starts", "50", "--net", "8", "--batch-size", "16",
+        "--buffer-size", "500", "--duration", "0.2", "--no-progress-bar", "--verbose", "0",
+        "--held-out-seeds", "0", "--seed", "3"]
+
+
+@pytest.fixture(scope="module")
+def tiny_agent(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("agent")
+    assert train_agent.main([*TINY, "--out", str(out)]) == 0
+    return out
+
+
+def test_train_main_writes_the_agent_and_the_report(tiny_agent: Path):
+    for name in ("model.zip", "vecnormalize.pkl", "observation_names.json", "TRAINING.md", "training.json"):
+        assert (tiny_agent / name).is_file(), name
+    meta = json.loads((tiny_agent / "observation_names.json").read_text())
+    assert meta["observation_names"] == list(MRQuarterCarEnv().observation_names)
+    assert meta["algo"] == "sac"
+    record = json.loads((tiny_agent / "training.json").read_text())
+    assert record["status"] == "finished" and record["timesteps"] >= 200
+    assert record["config"]["seed"] == 3 and record["versions"]["stable-baselines3"]
+    assert record["sessions"][0]["command"].startswith("mr-train-agent --total-steps 200")
+    assert record["wall_time_s"] > 0
+    assert "mr-train-agent --total-steps 200" in (tiny_agent / "TRAINING.md").read_text()
+    assert (tiny_agent / "eval" / "evaluations.npz").is_file()
+    assert len(list((tiny_agent / "checkpoints").glob("ckpt_*.json"))) == 2  # the last two are kept
+
+
+def test_resume_continues_from_the_last_checkpoint(tiny_agent: Path, tmp_path: Path):
+    import shutil
+
+    out = tmp_path / "run"
+    shutil.copytree(tiny_agent, out)
+    assert train_agent.main([*TINY, "--out", str(out), "--resume", "--total-steps", "300"]) == 0
+    record = json.loads((out / "training.json").read_text())
+    assert [s["start_step"] for s in record["sessions"]] == [0, 200]
+    assert record["timesteps"] >= 300
+    assert record["evaluations"]["timesteps"][:2] == [100, 200]  # the earlier evaluations are kept
+
+
+@pytest.mark.parametrize("algo", ["td3", "ppo"])
+def test_other_algorithms_train(tmp_path: Path, algo: str):
+    extra = ["--n-steps", "32"] if algo == "ppo" else []
+    args = [a for a in TINY if a not in ()]
+    if algo == "ppo":  # no replay buffer options
+        for option in ("--learning-starts", "--buffer-size"):
+            k = args.index(option)
+            del args[k:k + 2]
+    assert train_agent.main([*args, "--algo", algo, *extra, "--out", str(tmp_path)]) == 0
+    policy = SB3AgentPolicy(MRQuarterCarEnv(), path=tmp_path)
+    assert policy.algo == algo
+    action, _ = policy.predict(np.zeros(6, np.float32))
+    assert action.shape == (1,) and 0.0 <= action[0] <= 3.0
+
+
+def test_seed_must_stay_below_the_training_limit(tmp_path: Path):
+    with pytest.raises(SystemExit, match="TRAINING_SEED_LIMIT"):
+        train_agent.main([*TINY, "--seed", str(TRAINING_SEED_LIMIT), "--out", str(tmp_path)])
+
+
+# ----------------------------------------------------------------------------------- policy
+
+def test_policy_round_trip_matches_the_model_on_normalised_observations(tiny_agent: Path):
+    env = SB3VecEnvAdapter(3, **SHORT)
+    env.seed(5)
+    env.reset()
+    obs = _rollout(env, 4)[-1]
+    policy = SB3AgentPolicy(MRQuarterCarVectorEnv(3), path=tiny_agent)
+    currents, state = policy.predict(obs, state="s")
+    assert state == "s" and currents.shape == (3, 1) and currents.dtype == np.float32
+    model = SAC.load(tiny_agent / "model.zip", device="cpu")
+    stats = VecNormalize.load(str(tiny_agent / "vecnormalize.pkl"), SB3VecEnvAdapter(3, **SHORT))
+    stats.training, stats.norm_reward = False, False
+    expected, _ = model.predict(stats.normalize_obs(obs), deterministic=True)
+    assert np.allclose(currents, action_to_current(expected, 3.0), atol=1e-5)
+    single, _ = policy.predict(obs[0])
+    assert single.shape == (1,) and single[0] == pytest.approx(currents[0, 0], abs=1e-5)
+    assert SB3AgentPolicy(MRQuarterCarEnv(), path=tiny_agent / "model.zip").predict(obs[1])[0][0] \
+        == pytest.approx(currents[1, 0], abs=1e-5)
+
+
+def test_policy_picks_its_signals_by_name_and_rejects_missing_ones(tiny_agent: Path):
+    names = MRQuarterCarEnv().observation_names
+    shuffled = ("tire_force", *reversed(names))
+    default_env, shuffled_env = MRQuarterCarEnv(), MRQuarterCarEnv(observation=shuffled)
+    a, b = SB3AgentPolicy(default_env, path=tiny_agent), SB3AgentPolicy(shuffled_env, path=tiny_agent)
+    obs_a, _ = default_env.reset(seed=1)
+    obs_b, _ = shuffled_env.reset(seed=1)
+    for _ in range(10):
+        act_a, _ = a.predict(obs_a)
+        act_b, _ = b.predict(obs_b)
+        assert act_a == pytest.approx(act_b, abs=1e-6)
+        obs_a, *_ = default_env.step(act_a)
+        obs_b, *_ = shuffled_env.step(act_a)
+    with pytest.raises(ValueError, match="body_acc"):
+        SB3AgentPolicy(MRQuarterCarEnv(observation=("deflection", "body_vel")), path=tiny_agent)
+    with pytest.raises(ValueError, match="finite"):
+        a.predict(np.full(6, np.nan))
+    with pytest.raises(ValueError, match="shape"):
+        a.predict(np.zeros((2, 5)))
+    with pytest.raises(FileNotFoundError):
+        SB3AgentPolicy(default_env, path=tiny_agent / "nowhere")
+
+
+def test_sb3_evaluate_policy_accepts_the_agent_policy(tiny_agent: Path):
+    env = DummyVecEnv([lambda: Monitor(MRQuarterCarEnv(duration=0.2))] * 2)
+    policy = SB3AgentPolicy(env, path=tiny_agent)
+    mean, std = evaluate_policy(policy, env, n_eval_episodes=2)
+    assert math.isfinite(mean) and mean < 0.0
+
+
+# ------------------------------------------------------------------------------ shipped agent
+
+def test_shipped_agent_beats_passive_0A_on_a_held_out_road():
+    if not (DEFAULT_AGENT_DIR / "model.zip").is_file():
+        pytest.fail(f"the shipped agent is missing from {DEFAULT_AGENT_DIR}")
+    meta = json.loads((DEFAULT_AGENT_DIR / "observation_names.json").read_text())
+    assert meta["observation_names"] == list(MRQuarterCarEnv().observation_names)
+    case = ROAD_CASES["iso-C-72"]
+
+    class Passive:
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            return np.zeros((len(obs), 1), np.float32), state
+
+    agent = evaluate_policy_on_suite(lambda env: SB3AgentPolicy(env), name="agent", cases=[case], n_seeds=2)
+    passive = evaluate_policy_on_suite(lambda env: Passive(), name="0 A", cases=[case], n_seeds=2)
+    assert agent.seeds.min() >= EVALUATION_SEED_BASE
+    assert agent.metrics["body_acc_wk_rms"].mean() < passive.metrics["body_acc_wk_rms"].mean()
+    assert sum(p.stat().st_size for p in DEFAULT_AGENT_DIR.iterdir()) < 5_000_000
