@@ -37,12 +37,14 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import os
 import shlex
 import shutil
 import signal
 import sys
 import time
+import warnings
 from collections.abc import Mapping, Sequence
 from datetime import datetime, timezone
 from pathlib import Path
@@ -70,12 +72,13 @@ HELD_OUT_CASES = ("iso-C-36", "iso-C-72", "iso-C-108")
 DEFAULT_CONFIG: dict[str, dict[str, Any]] = {
     "sac": {"net_arch": [64, 64], "learning_rate": 1e-3, "batch_size": 512, "buffer_size": 500_000,
             "learning_starts": 20_000, "gamma": 0.99, "tau": 0.005, "train_freq": 1,
-            "gradient_steps": 1, "n_steps": 1},
+            "gradient_steps": 1, "n_steps": 1, "ent_coef": "auto_0.01"},
     "td3": {"net_arch": [64, 64], "learning_rate": 1e-3, "batch_size": 512, "buffer_size": 500_000,
             "learning_starts": 20_000, "gamma": 0.99, "tau": 0.005, "train_freq": 1,
             "gradient_steps": 1, "n_steps": 1, "action_noise": 0.1},
     "ppo": {"net_arch": [64, 64], "learning_rate": 3e-4, "batch_size": 1024, "n_steps": 512,
-            "n_epochs": 5, "gamma": 0.99, "gae_lambda": 0.95},
+            "n_epochs": 5, "gamma": 0.99, "gae_lambda": 0.95, "use_sde": True, "sde_sample_freq": 4,
+            "log_std_init": -2.0},
 }
 OFF_POLICY = ("sac", "td3")
 _SEED_MAX = TRAINING_SEED_LIMIT // 4
@@ -133,6 +136,8 @@ def build_parser() -> argparse.ArgumentParser:
                         ",".join(f"{k}={v:g}" for k, v in DEFAULT_REWARD_WEIGHTS.items()) + ")")
     p.add_argument("--reward-scale", choices=["none", "road"], default="none",
                    help="per-road reward factor of the adapter (default none)")
+    p.add_argument("--comfort", choices=["wk", "env"], default="wk",
+                   help="comfort term of the training reward: Wk-weighted (default) or the env's unweighted")
     p.add_argument("--duration", type=float, default=10.0, help="episode length [s] (default 10)")
     p.add_argument("--net", type=_parse_net, default=None, help="hidden layers, e.g. 64,64")
     for name, kind in (("learning-rate", float), ("batch-size", int), ("buffer-size", int),
@@ -141,6 +146,17 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument(f"--{name}", type=kind, default=None,
                        help="override the algorithm's default" + (
                            " (PPO: rollout steps per env; SAC/TD3: n-step returns)" if name == "n-steps" else ""))
+    p.add_argument("--use-sde", type=lambda t: t.lower() in ("1", "true", "yes"), default=None,
+                   metavar="BOOL", help="generalised state-dependent exploration (PPO default true)")
+    p.add_argument("--log-std-init", type=float, default=None, help="initial log std of the policy (PPO)")
+    p.add_argument("--demonstration", default="SkyhookController", metavar="CONTROLLER",
+                   help="warm start from demonstrations of this classical controller (default SkyhookController "
+                        "with its default gains; 'none': learn from scratch)")
+    p.add_argument("--demo-steps", type=int, default=200_000, help="env steps of demonstrations (default 200,000)")
+    p.add_argument("--demo-noise", type=float, default=0.2, help="noise on demonstrated actions (default 0.2)")
+    p.add_argument("--bc-steps", type=int, default=3000, help="behaviour-cloning steps (default 3000)")
+    p.add_argument("--critic-warmup-steps", type=int, default=5000,
+                   help="off-policy critic-only gradient steps on the demonstrations (default 5000)")
     p.add_argument("--keep", choices=["best", "last"], default="best",
                    help="ship the best held-out model (default) or the last")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1: fastest for small nets)")
@@ -158,7 +174,8 @@ def _config(args: argparse.Namespace) -> dict[str, Any]:
     overrides = {"net_arch": args.net, "learning_rate": args.learning_rate, "batch_size": args.batch_size,
                  "buffer_size": args.buffer_size, "learning_starts": args.learning_starts,
                  "gamma": args.gamma, "train_freq": args.train_freq, "gradient_steps": args.gradient_steps,
-                 "n_steps": args.n_steps, "n_epochs": args.n_epochs}
+                 "n_steps": args.n_steps, "n_epochs": args.n_epochs,
+                 "use_sde": args.use_sde, "log_std_init": args.log_std_init}
     for key, value in overrides.items():
         if value is not None:
             if key not in algo:
@@ -172,6 +189,10 @@ def _config(args: argparse.Namespace) -> dict[str, Any]:
         "total_steps": DEFAULT_TOTAL_STEPS if args.total_steps is None else args.total_steps,
         "eval_freq": args.eval_freq, "checkpoint_freq": args.checkpoint_freq,
         "reward_weights": weights, "reward_scale": None if args.reward_scale == "none" else args.reward_scale,
+        "comfort": args.comfort,
+        "demonstration": None if args.demonstration.lower() == "none" else args.demonstration,
+        "demo_steps": args.demo_steps, "demo_noise": args.demo_noise, "bc_steps": args.bc_steps,
+        "critic_warmup_steps": args.critic_warmup_steps,
         "duration": args.duration, "keep": args.keep, "hyperparameters": algo,
     }
 
@@ -202,7 +223,7 @@ def make_train_env(config: Mapping[str, Any]) -> Any:
     from .sb3_vec_env import SB3VecEnvAdapter
 
     return VecMonitor(SB3VecEnvAdapter(config["num_envs"], reward_scale=config["reward_scale"],
-                                       **_env_kwargs(config)))
+                                       comfort=config.get("comfort", "env"), **_env_kwargs(config)))
 
 
 def make_eval_env(config: Mapping[str, Any]) -> Any:
@@ -213,7 +234,7 @@ def make_eval_env(config: Mapping[str, Any]) -> Any:
     from .sb3_vec_env import SB3VecEnvAdapter
 
     venv = VecMonitor(SB3VecEnvAdapter(config["eval_envs"], reward_scale=config["reward_scale"],
-                                       **_env_kwargs(config)))
+                                       comfort=config.get("comfort", "env"), **_env_kwargs(config)))
     return VecNormalize(venv, training=False, norm_obs=True, norm_reward=False,
                         gamma=config["hyperparameters"]["gamma"])
 
@@ -383,14 +404,17 @@ def _new_model(config: Mapping[str, Any], env: Any, tensorboard: Path | None, ve
     net = hp.pop("net_arch")
     common = {"policy": "MlpPolicy", "env": env, "seed": _session_seed(config, 0), "device": "cpu",
               "verbose": verbose, "tensorboard_log": None if tensorboard is None else str(tensorboard)}
+    policy_kwargs: dict[str, Any] = {"net_arch": {"pi": net, "vf": net} if config["algo"] == "ppo" else net}
+    if "log_std_init" in hp:
+        policy_kwargs["log_std_init"] = hp.pop("log_std_init")
     if config["algo"] == "ppo":
-        return _algorithm("ppo")(policy_kwargs={"net_arch": {"pi": net, "vf": net}}, **common, **hp)
+        return _algorithm("ppo")(policy_kwargs=policy_kwargs, **common, **hp)
     if config["algo"] == "td3":
         from stable_baselines3.common.noise import NormalActionNoise
 
         sigma = hp.pop("action_noise")
         hp["action_noise"] = NormalActionNoise(np.zeros(1), np.full(1, sigma))
-    return _algorithm(config["algo"])(policy_kwargs={"net_arch": net}, **common, **hp)
+    return _algorithm(config["algo"])(policy_kwargs=policy_kwargs, **common, **hp)
 
 
 def _versions() -> dict[str, Any]:
@@ -474,7 +498,8 @@ def evaluate_agent(agent_dir: Path, policies: Mapping[str, Any], n_seeds: int = 
         aw, dlc = result.metrics["body_acc_wk_rms"], result.metrics["dlc"]
         results[name] = {"a_w": aw.mean(axis=1).tolist(), "dlc": dlc.mean(axis=1).tolist(),
                          "a_w_mean": float(aw.mean()), "dlc_mean": float(dlc.mean()),
-                         "current_mean": float(result.metrics["current_mean"].mean())}
+                         "current_mean": float(result.metrics["current_mean"].mean()),
+                         "acc_rms_mean": float(result.metrics["body_acc_rms"].mean())}
     return results
 
 
@@ -503,6 +528,130 @@ def held_out_comparison(agent_dir: Path, n_seeds: int = 10, classical: bool = Tr
     return "\n".join(lines) + "\n" + note, results
 
 
+# ------------------------------------------------------------------------------- warm start
+
+def _adapter_of(env: Any) -> Any:
+    from .sb3_vec_env import SB3VecEnvAdapter
+
+    inner = env
+    while not isinstance(inner, SB3VecEnvAdapter):
+        inner = inner.venv
+    return inner
+
+
+def warm_start(model: Any, env: Any, config: Mapping[str, Any]) -> dict[str, Any]:
+    """Start the agent from demonstrations of a classical controller (``config["demonstration"]``,
+    e.g. ``"SkyhookController"`` with its default gains), then hand over to RL:
+
+    1. drive ``demo_steps`` env steps with the controller's currents plus Gaussian noise
+       (``demo_noise``, in action units) on the training env; this fits the VecNormalize
+       statistics and, off-policy, fills the replay buffer with these transitions;
+    2. behaviour cloning: ``bc_steps`` Adam steps (batch 1024) regressing the policy's
+       deterministic action on the controller's action (PPO also fits its value function to the
+       demonstrations' discounted normalised returns);
+    3. off-policy: ``critic_warmup_steps`` gradient steps on the demonstrations during which the
+       actor is held at its cloned weights (it is restored afterwards), so that the first actor
+       updates of RL follow a trained critic.
+
+    Everything RL learns afterwards is measured against this start (TRAINING.md reports it)."""
+    import torch as th
+    from stable_baselines3.common.logger import configure
+
+    from .sb3_vec_env import current_to_action
+
+    started = time.time()
+    name = config["demonstration"]
+    controllers = _classical()
+    if name not in controllers:
+        raise SystemExit(f"mr-train-agent: demonstration controller {name!r} not found in the controllers "
+                         f"package (found {sorted(controllers)}); use --demonstration none")
+    adapter = _adapter_of(env)
+    demo = controllers[name](adapter.venv)
+    max_current, n = adapter.max_current, env.num_envs
+    rng = np.random.default_rng(int(config["seed"]))
+    off_policy = config["algo"] in OFF_POLICY
+    steps = max(1, math.ceil(config["demo_steps"] / n))
+    obs = env.reset()
+    raw = env.get_original_obs()
+    if off_policy:
+        model._last_obs, model._last_original_obs = obs, raw
+    raws, targets, rewards, dones_seen = [], [], [], []
+    starts = np.ones(n, dtype=np.bool_)
+    for _ in range(steps):
+        currents, _ = demo.predict(raw, episode_start=starts)
+        target = current_to_action(currents, max_current).reshape(n, 1)
+        action = np.clip(target + config["demo_noise"] * rng.standard_normal(target.shape), -1.0, 1.0)
+        action = action.astype(np.float32)
+        new_obs, reward, dones, infos = env.step(action)
+        raws.append(raw)
+        targets.append(target)
+        rewards.append(env.get_original_reward())
+        dones_seen.append(dones)
+        if off_policy:
+            model._store_transition(model.replay_buffer, action, new_obs, reward, dones, infos)
+        raw = env.get_original_obs()
+        starts = dones
+    x = env.normalize_obs(np.concatenate(raws)).astype(np.float32)
+    y = np.concatenate(targets).astype(np.float32)
+    returns = None
+    if not off_policy:  # discounted normalised returns (the last 5 / (1 - gamma) steps are cut)
+        gamma = float(config["hyperparameters"]["gamma"])
+        r = env.normalize_reward(np.array(rewards))
+        d = np.array(dones_seen)
+        g = np.zeros_like(r)
+        running = np.zeros(n)
+        for t in range(len(r) - 1, -1, -1):
+            running = r[t] + gamma * running * (1.0 - d[t])
+            g[t] = running
+        keep = max(1, len(r) - int(5 / (1.0 - gamma)))
+        returns = g[:keep].reshape(-1).astype(np.float32)
+    policy = model.policy
+    policy.set_training_mode(True)
+    parameters = list(model.actor.parameters()) if off_policy else list(policy.parameters())
+    optimizer = th.optim.Adam(parameters, lr=1e-3)
+    bc_loss = float("nan")
+    for _ in range(int(config["bc_steps"])):
+        rows = rng.integers(0, len(x), 1024)
+        obs_t = th.as_tensor(x[rows], device=policy.device)
+        target_t = th.as_tensor(y[rows], device=policy.device)
+        if config["algo"] == "sac":
+            mean, log_std, _ = model.actor.get_action_dist_params(obs_t)
+            loss = th.nn.functional.mse_loss(th.tanh(mean), target_t)
+            bc = loss
+            loss = loss + 0.1 * ((log_std + 1.0) ** 2).mean()   # exploration std about 0.37
+        elif config["algo"] == "td3":
+            loss = bc = th.nn.functional.mse_loss(model.actor(obs_t), target_t)
+        else:
+            distribution = policy.get_distribution(obs_t)
+            bc = th.nn.functional.mse_loss(distribution.distribution.mean, target_t)
+            value_rows = rows[rows < len(returns)]
+            values = policy.predict_values(th.as_tensor(x[value_rows], device=policy.device)).flatten()
+            loss = bc + 0.5 * th.nn.functional.mse_loss(values, th.as_tensor(returns[value_rows]))
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        bc_loss = float(bc.detach())
+    warmup = int(config.get("critic_warmup_steps", 0)) if off_policy else 0
+    if warmup:
+        import copy
+
+        actor = copy.deepcopy(model.actor.state_dict())
+        ent = None if getattr(model, "log_ent_coef", None) is None else model.log_ent_coef.detach().clone()
+        model.set_logger(configure(None, []))
+        model.train(gradient_steps=warmup, batch_size=model.batch_size)
+        model._custom_logger = False
+        model.actor.load_state_dict(actor)
+        if getattr(model, "actor_target", None) is not None:
+            model.actor_target.load_state_dict(actor)
+        if ent is not None:
+            with th.no_grad():
+                model.log_ent_coef.copy_(ent)
+    if off_policy:
+        model.learning_starts = 0
+    return {"controller": name, "env_steps": steps * n, "bc_steps": int(config["bc_steps"]),
+            "bc_mse": bc_loss, "critic_warmup_steps": warmup, "wall_time_s": time.time() - started}
+
+
 # ------------------------------------------------------------------------------------ main
 
 def _write_agent(model_path: Path, vecnormalize_path: Path, out: Path, config: Mapping[str, Any],
@@ -515,7 +664,7 @@ def _write_agent(model_path: Path, vecnormalize_path: Path, out: Path, config: M
             "action": {"space": [-1.0, 1.0], "current_A": [0.0, max_current],
                        "mapping": "I = (a + 1) / 2 * max_current"},
             "reward_weights": dict(config["reward_weights"]), "reward_scale": config["reward_scale"],
-            "seed": config["seed"]}
+            "comfort": config.get("comfort", "env"), "seed": config["seed"]}
     _atomic_save(lambda p: Path(p).write_text(json.dumps(meta, indent=2) + "\n"),
                  out / AGENT_FILES["observation_names"])
 
@@ -529,6 +678,12 @@ def _training_report(out: Path, record: Mapping[str, Any]) -> None:
     for session in record["sessions"]:
         lines.append(f"    {session['command']}    # {session['started']}, {session['wall_time_s'] / 60:.1f} min, "
                      f"steps {session['start_step']:,} -> {session['end_step']:,}")
+    warm = record.get("warm_start")
+    if warm:
+        lines += ["", f"Warm start: {warm['env_steps']:,} env steps of {warm['controller']} demonstrations "
+                      f"(not counted in the env steps above), {warm['bc_steps']:,} behaviour-cloning steps "
+                      f"(final MSE {warm['bc_mse']:.4f}), {warm['critic_warmup_steps']:,} critic warm-up steps, "
+                      f"{warm['wall_time_s']:.0f} s."]
     lines += ["", f"Seed: {record['config']['seed']}. Shipped model: {record['shipped']}.", "",
               "## Configuration", "", "```json", json.dumps(record["config"], indent=2), "```", "",
               "## Versions", "", "```json", json.dumps(record["versions"], indent=2), "```", ""]
@@ -582,12 +737,17 @@ def _run(args: argparse.Namespace, argv: Sequence[str]) -> int:
                            gamma=config["hyperparameters"]["gamma"])
         model = _new_model(config, env, args.tensorboard, args.verbose)
         start_step = 0
+        if config.get("demonstration"):
+            state["warm_start"] = warm_start(model, env, config)
+            print(f"mr-train-agent: warm start {state['warm_start']}", file=sys.stderr)
     else:
         stem = checkpoints[-1]
         env = VecNormalize.load(f"{stem}_vecnormalize.pkl", make_train_env(config))
         env.training = True
-        model = algorithm.load(f"{stem}.zip", env=env, device="cpu", verbose=args.verbose,
-                               tensorboard_log=None if args.tensorboard is None else str(args.tensorboard))
+        with warnings.catch_warnings():  # spurious for n-step models: their buffer kwargs are saved
+            warnings.filterwarnings("ignore", message=r"`n_steps=\d+` is ignored")
+            model = algorithm.load(f"{stem}.zip", env=env, device="cpu", verbose=args.verbose,
+                                   tensorboard_log=None if args.tensorboard is None else str(args.tensorboard))
         if config["algo"] in OFF_POLICY:
             model.load_replay_buffer(f"{stem}_replay_buffer.pkl")
         model._last_obs = None            # the episodes in progress are lost: start new ones
@@ -649,6 +809,7 @@ def _run(args: argparse.Namespace, argv: Sequence[str]) -> int:
         "wall_time_s": state["wall_before"] + session_time,
         "steps_per_s": steps_done / session_time if session_time > 0 else 0.0,
         "versions": _versions(), "shipped": shipped, "best": state.get("best"),
+        "warm_start": state.get("warm_start", previous.get("warm_start")),
         "evaluations": None if evaluation is None else {
             "timesteps": [int(t) for t in evaluation.evaluations_timesteps],
             "results": [[float(x) for x in r] for r in evaluation.evaluations_results]},

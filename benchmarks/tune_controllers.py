@@ -32,14 +32,13 @@ import numpy as np
 from mr_suspension_env.evaluation import TRAINING_SEED_LIMIT, RoadCase, evaluate_policy_on_suite
 from mr_suspension_env.roads import ISO8608
 
+from .compare_policies import BENCHMARK_OBSERVATION
 from .reporting import markdown_table, provenance, write_atomic, write_json
 
 TUNING_SEED_BASE = 500_000
 TRAINING_ROADS: tuple[RoadCase, ...] = tuple(
     RoadCase(f"train-iso-{c}-{int(v)}", ISO8608(c, speed=v), f"ISO 8608 class {c} at {v:g} m/s")
     for c in "BCD" for v in (10.0, 20.0, 30.0))
-BENCHMARK_OBSERVATION = ("deflection", "deflection_rate", "body_vel", "body_acc", "wheel_vel",
-                         "current", "tire_deflection")
 
 #: Gains searched per controller (keyword -> values); the product of the values is searched.
 GRIDS: dict[str, dict[str, Sequence[Any]]] = {
@@ -121,7 +120,6 @@ def main(argv: Sequence[str] | None = None) -> None:
     result["config"] = provenance({"controllers": args.controllers, "seeds": args.seeds,
                                    "roads": [case.name for case in TRAINING_ROADS],
                                    "seed_base": TUNING_SEED_BASE})
-    result["seconds"] = time.perf_counter() - start
     write_json(args.out / "tuning.json", result)
     rows = []
     for name, entry in result["controllers"].items():

@@ -621,12 +621,12 @@ def _episode_metrics(env, controller, seed):
 
 
 def test_skyhook_beats_passive_on_iso_c(default_env) -> None:
-    """Seeded ISO 8608 class C road at 20 m/s (default env), 10 s, same seed for both.
-    Measured (seed 0): see the printed numbers; seed 1: skyhook 1.130 vs passive 0 A 1.220 m/s^2."""
-    passive = _episode_metrics(default_env, PassiveController(default_env), seed=0)["body_acc_rms"]
-    skyhook = _episode_metrics(default_env, SkyhookController(default_env), seed=0)["body_acc_rms"]
-    print(f"\nISO C seed 0: body_acc_rms passive 0 A {passive:.4f}, skyhook c_sky=1500 {skyhook:.4f} m/s^2")
-    assert skyhook < passive
+    """Seeded ISO 8608 class C roads at 20 m/s (default env), 10 s, the same seeds for both:
+    the tuned skyhook (DEFAULT_SKYHOOK_C_SKY) has the lower RMS body acceleration on each."""
+    for seed in (0, 1, 2):
+        passive = _episode_metrics(default_env, PassiveController(default_env), seed=seed)["body_acc_rms"]
+        skyhook = _episode_metrics(default_env, SkyhookController(default_env), seed=seed)["body_acc_rms"]
+        assert skyhook < passive, (seed, skyhook, passive)
 
 
 def test_vector_env_rows_match_single_envs() -> None:
