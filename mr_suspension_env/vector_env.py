@@ -177,9 +177,12 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
             info["_episode_metrics"] = done.copy()
         if self.autoreset_mode is AutoresetMode.SAME_STEP:
             restart, restarting = done, bool(ended)
-            if ended:
-                final_info = {key: (value.copy() if isinstance(value, np.ndarray) else value)
+            if ended:  # the ending step's info moves to final_info, masked to the ended envs
+                final_info = {key: ((value & done) if key.startswith("_") else value.copy())
+                              if isinstance(value, np.ndarray) else value
                               for key, value in info.items()}
+                for key in ("episode_metrics", "_episode_metrics"):
+                    info.pop(key, None)
                 info["final_obs"] = np.where(done[:, None], observation, 0.0).astype(np.float32)
                 info["_final_obs"] = done.copy()
                 info["final_info"] = final_info

@@ -106,6 +106,8 @@ def test_same_step_autoreset_returns_final_obs() -> None:
     assert not np.allclose(info["final_obs"], obs)
     assert np.all(obs[:, vec.observation_names.index("current")] == 0.0)  # already reset
     assert info["final_info"]["_episode_metrics"].all()
+    assert "episode_metrics" not in info  # only in final_info, as Gymnasium's SAME_STEP does
+    assert info["final_info"]["_body_acc"].tolist() == trunc.tolist()
     obs_next, _, _, trunc_next, info_next = vec.step(np.ones((2, 1), np.float32))
     assert not trunc_next.any() and np.all(info_next["time"] == pytest.approx(0.005))
 
@@ -186,3 +188,34 @@ def test_infos_are_fresh_arrays() -> None:
     for key, value in kept.items():
         np.testing.assert_array_equal(first[4][key], value)
     np.testing.assert_array_equal(first[0], obs_kept)
+
+
+def test_desynchronised_cars_match_single_cars() -> None:
+    """Cars at different periods (one restarted mid-episode) are advanced group by group; each
+    must follow exactly what a one-car simulation does with the same road and commands."""
+    from mr_suspension_env.simulation import Simulation, SuspensionTask
+
+    task = SuspensionTask(duration=0.5, damper=PolynomialMRDamper(time_constant=0.01))
+    batch = Simulation(task, 3)
+    singles = [Simulation(task, 1) for _ in range(3)]
+    for car in range(3):
+        batch.reset_car(car, np.random.default_rng(car))
+        singles[car].reset_car(0, np.random.default_rng(car))
+    commands = np.random.default_rng(9).uniform(0, 3, (60, 3))
+    for t in range(60):
+        if t == 20:  # car 1 starts a new episode: from now on it is 20 periods behind
+            batch.reset_car(1, np.random.default_rng(100))
+            singles[1].reset_car(0, np.random.default_rng(100))
+        active = np.array([True, True, t % 3 != 0])  # and car 2 sits some periods out
+        batch.command[:] = commands[t]
+        obs, _ = batch.advance(active)
+        for car in range(3):
+            if not active[car]:
+                assert np.all(obs[car] == 0.0) and np.all(batch.returns[:, car] == 0.0)
+                continue
+            singles[car].command[0] = commands[t, car]
+            single_obs, _ = singles[car].advance()
+            np.testing.assert_array_equal(obs[car], single_obs[0])
+            np.testing.assert_array_equal(batch.signals[:, car], singles[car].signals[:, 0])
+            np.testing.assert_array_equal(batch.returns[:, car], singles[car].returns[:, 0])
+            assert batch.step_index[car] == singles[car].step_index[0]
