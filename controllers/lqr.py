@@ -22,16 +22,15 @@ __all__ = ["ClippedLQRController", "LQRDesign", "lqr_design", "DEFAULT_LQR_WEIGH
 #: The LQR state x, as observation signal names: (z_s - z_u, z_s', z_u - z_r, z_u').
 LQR_STATE_NAMES = ("deflection", "body_vel", "tire_deflection", "wheel_vel")
 
-#: Default cost weights (body_acc fixed at 1; the others tuned, see below). The cost is
+#: Default cost weights. The cost is
 #:   J = integral of  body_acc z_s''^2 + deflection (z_s - z_u)^2 + tire_deflection (z_u - z_r)^2
 #:                    + force u^2  dt
-#: With typical RMS values on an ISO C road at 20 m/s (z_s'' ~ 1.2 m/s^2, z_s - z_u ~ 15 mm,
-#: z_u - z_r ~ 5 mm), deflection 1e3 / m^2 and tire_deflection 1e4 / m^2 make each secondary
-#: term about 0.1-0.2 of the comfort term; force 0 (z_s''^2 already penalises u through
-#: u / m_s, so R > 0 without it).
-#: Tuned deflection and tire_deflection weights: tuned by `python -m benchmarks.tune_controllers` (results/tuning/tuning.md: best a_w with DLC <= passive 0 A on the training roads).
+#: body_acc is fixed at 1 and force at 0 (z_s''^2 already penalises u through u / m_s, so R > 0
+#: without it); deflection and tire_deflection are tuned by `python -m benchmarks.tune_controllers`
+#: (results/tuning/tuning.md: best a_w with DLC <= passive 0 A on the training roads). a_w is
+#: flat below tire_deflection ~ 100 / m^2, so the grid's edge, 1, is as good as any smaller value.
 DEFAULT_LQR_WEIGHTS: Mapping[str, float] = MappingProxyType(
-    {"body_acc": 1.0, "deflection": 1.0e2, "tire_deflection": 1.0e2, "force": 0.0})
+    {"body_acc": 1.0, "deflection": 1.0e2, "tire_deflection": 1.0, "force": 0.0})
 
 
 @dataclass(frozen=True)
