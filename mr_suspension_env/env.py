@@ -177,6 +177,7 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
         return self._sim.observation()[0], info
 
     def step(self, action: NDArray[np.float32]) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        """Hold the damper current ``action`` [A] (shape (1,)) for one control period."""
         if self._needs_reset:
             raise RuntimeError("the episode is over (or never started): call reset() first")
         sim = self._sim

@@ -28,20 +28,51 @@ _INFO_ROWS = np.array(_INFO_INDEX, dtype=np.intp)
 class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
     """``num_envs`` independent copies of :class:`MRQuarterCarEnv` in one batched simulation.
 
-    Every sub-env follows exactly the single env's equations, road realisation and reward (sub-env
-    i with seed s + i reproduces ``MRQuarterCarEnv`` reset with seed s + i). Actions have shape
-    (num_envs, 1) [A]; observations (num_envs, obs_dim) float32; rewards float64 (num_envs,);
-    infos are one dict of arrays with ``_key`` masks (Gymnasium's vector convention).
+    ## Description
 
-    Arguments: ``num_envs``; ``max_episode_steps`` (optional: truncation after this many steps if
-    shorter than ``duration``; injected by ``gym.make_vec`` from the registration);
-    ``autoreset_mode`` (``AutoresetMode.NEXT_STEP``, the default, or ``SAME_STEP``, which resets
-    inside the ending step and puts the last observation and info in ``final_obs`` /
-    ``final_info``); ``road``: a Road or name for all, or a sequence of num_envs of them (e.g. one
-    sine frequency per sub-env); the other keyword arguments are the single env's.
-    ``parallel=True`` spreads batches of >= 256 cars over numba's threads (faster on an idle
-    machine, much slower when other processes compete for the cores; off by default).
-    Each sub-env draws its roads from its own generator, seeded ``seed + i`` by ``reset(seed)``.
+    The single env's quarter car (see its docstring), N cars at once on the same compiled
+    core: every sub-env follows exactly the single env's equations, road realisation and
+    reward. Sub-env i reset with seed s + i reproduces ``MRQuarterCarEnv`` reset with seed
+    s + i (bit for bit with the default serial kernel).
+
+    ## Action Space
+
+    ``Box(0, I_max, (num_envs, 1), float32)``: one damper current [A] per sub-env; clipped
+    and counted per sub-env (``info["action_clipped"]``, ``info["clipped_actions"]``); NaN,
+    inf or another shape raise ``ValueError``.
+
+    ## Observation Space
+
+    ``(num_envs, k)`` float32, columns ``observation_names`` (the single env's signals).
+
+    ## Rewards
+
+    float64 ``(num_envs,)``, the single env's reward; ``info["reward_<term>"]`` per sub-env.
+
+    ## Starting State
+
+    As the single env: at rest on each sub-env's own road realisation.
+
+    ## Episode End
+
+    Truncation after ``duration`` (or ``max_episode_steps``, if shorter); termination on a
+    non-finite state. Autoreset: ``AutoresetMode.NEXT_STEP`` (default: the step after an end
+    resets that sub-env and ignores its action, reward 0) or ``SAME_STEP`` (reset inside the
+    ending step; its observation and info in ``final_obs`` / ``final_info``).
+
+    ## Arguments
+
+    ``num_envs``; ``max_episode_steps`` (injected by ``gym.make_vec`` from the registration);
+    ``autoreset_mode``; ``road``: a Road or name for all, or a sequence of num_envs of them
+    (e.g. one sine frequency per sub-env); ``parallel=True`` spreads batches of >= 256 cars
+    over numba's threads (faster on an idle machine, much slower when other processes compete
+    for the cores; off by default); the single env's other keyword arguments. Infos are one
+    dict of arrays with ``_key`` masks (Gymnasium's vector convention). Each sub-env draws its
+    roads from its own generator, seeded ``seed + i`` by ``reset(seed)``.
+
+    ## Version History
+
+    - v0: initial release.
     """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -138,6 +169,7 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
 
     def step(self, actions: NDArray[np.float32]) -> tuple[NDArray[np.float32], NDArray[np.float64],
                                                          NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
+        """Advance every sub-env one control period with its current [A] (actions (N, 1))."""
         if not self._started:
             raise RuntimeError("call reset() before step()")
         sim = self._sim
