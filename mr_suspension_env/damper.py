@@ -26,9 +26,11 @@ dI/dt = (I_command - I) / time_constant. 0 (the default) is the paper: the comma
 
 from __future__ import annotations
 
+import abc
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Literal
 
 import numpy as np
@@ -119,11 +121,16 @@ def _as_float_array(name: str, value: ArrayLike) -> NDArray[np.float64]:
     return array
 
 
+def _read_only(array: NDArray[np.float64]) -> NDArray[np.float64]:
+    array.setflags(write=False)
+    return array
+
+
 def _result(array: NDArray[np.float64]) -> NDArray[np.float64] | float:
     return float(array) if array.ndim == 0 else array
 
 
-class Damper:
+class Damper(abc.ABC):
     """Base of the current-affine damper models. Subclasses define ``table``, ``max_current``
     and ``time_constant``; the methods below are shared by all of them."""
 
@@ -131,9 +138,9 @@ class Damper:
     time_constant: float
 
     @property
+    @abc.abstractmethod
     def table(self) -> NDArray[np.float64]:
-        """Packed coefficients [a_0..a_6, b_0..b_6, v_fit] for the compiled kernels."""
-        raise NotImplementedError
+        """Packed coefficients [a_0..a_6, b_0..b_6, v_fit] for the compiled kernels (read-only)."""
 
     def _evaluate(self, v: ArrayLike, current: ArrayLike):
         v_arr, i_arr = np.broadcast_arrays(_as_float_array("v", v), _as_float_array("current", current))
@@ -219,10 +226,10 @@ class PolynomialMRDamper(Damper):
         object.__setattr__(self, "max_current", check_positive("max_current", self.max_current))
         object.__setattr__(self, "time_constant", check_nonnegative("time_constant", self.time_constant))
 
-    @property
+    @cached_property
     def table(self) -> NDArray[np.float64]:
         v_fit = math.inf if self.extrapolation == "polynomial" else self.v_fit
-        return np.array(self.a + self.b + (v_fit,), dtype=np.float64)
+        return _read_only(np.array(self.a + self.b + (v_fit,), dtype=np.float64))
 
 
 @dataclass(frozen=True)
@@ -246,9 +253,9 @@ class LinearDamper(Damper):
         object.__setattr__(self, "damping", check_positive("damping", self.damping))
         object.__setattr__(self, "max_current", check_positive("max_current", self.max_current))
 
-    @property
+    @cached_property
     def table(self) -> NDArray[np.float64]:
         table = np.zeros(TABLE_SIZE)
         table[1] = self.damping
         table[_V_FIT] = math.inf
-        return table
+        return _read_only(table)
