@@ -13,12 +13,15 @@ from __future__ import annotations
 
 import argparse
 import time
+import warnings
 from collections.abc import Callable, Sequence
 
 import gymnasium as gym
 import mr_suspension_env  # noqa: F401  (registers the env)
 
 FAST = {"sim_dt": 0.001, "control_dt": 0.001, "duration": 10.0, "max_episode_steps": 10_000}
+# FAST passes the matching max_episode_steps, so the env's TimeLimit warning does not apply.
+warnings.filterwarnings("ignore", message=".*registered with max_episode_steps.*")
 
 
 def _best(run: Callable[[], float], repeats: int) -> float:
