@@ -59,9 +59,16 @@ def policy_factories(agent: Path | None = DEFAULT_AGENT) -> dict[str, Callable[[
         "sensitivity": lambda env: c.SensitivityController(env),
         "sensitivity-paper": lambda env: c.SensitivityController(env, mu1=c.PAPER_SENSITIVITY_MU1, mu2=c.PAPER_SENSITIVITY_MU2),
     }
-    if agent is not None and (Path(agent) / "model.zip").exists() and hasattr(c, "SB3AgentPolicy"):
+    if agent is not None and (Path(agent) / "model.zip").exists() and _have_sb3():
         factories["sac-agent"] = lambda env: c.SB3AgentPolicy(env, path=Path(agent))
     return factories
+
+
+def _have_sb3() -> bool:
+    """Whether stable-baselines3 (the "rl" extra) is installed, to load the shipped agent."""
+    from importlib.util import find_spec
+
+    return find_spec("stable_baselines3") is not None
 
 
 def _progress(items: Sequence[str], enabled: bool):

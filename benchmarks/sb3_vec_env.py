@@ -231,8 +231,6 @@ class SB3VecEnvAdapter(VecEnv):
         self._comfort_weight = float(venv.task.reward_weights["comfort"])
         self._wk = _StreamingSOS(wk_control_rate_sos(venv.control_dt), n) if comfort == "wk" else None
         self._actions: NDArray[np.float32] | None = None
-        self._seeded: list[int] | None = None   # the seeds of the last seeded reset
-        self._resets_since_seed = 0
         self._started = False
         super().__init__(n, venv.single_observation_space,
                          spaces.Box(-1.0, 1.0, (1,), np.float32))
@@ -252,40 +250,39 @@ class SB3VecEnvAdapter(VecEnv):
             raise ValueError(f"reward_scale factors must be finite and > 0, got {scale.tolist()}")
         return scale
 
-    # -- public description (read by controllers and SB3AgentPolicy) -----------------------------
+    # -- public description (read by controllers and SB3AgentPolicy; the adapted vector env is
+    # ``self.venv``, while ``unwrapped`` keeps SB3's meaning: the innermost VecEnv, this one) ---
     @property
     def observation_names(self) -> tuple[str, ...]:
         return self.venv.observation_names
 
     @property
-    def unwrapped(self) -> MRQuarterCarVectorEnv:
-        """The adapted vector env (carries ``observation_names``, ``params``, ``damper`` ...)."""
-        return self.venv
+    def control_dt(self) -> float:
+        return self.venv.control_dt
+
+    @property
+    def damper(self) -> Any:
+        return self.venv.damper
+
+    @property
+    def params(self) -> Any:
+        return self.venv.params
 
     # -- VecEnv API ---------------------------------------------------------------------------
     def reset(self) -> NDArray[np.float32]:
         """Reset every sub-env and return the (num_envs, obs_dim) observations.
 
-        With a seed from :meth:`seed` pending, sub-env i is reset with it (seed + i). Without one,
-        after an earlier seeded reset, the r-th later reset uses seed + i + r * num_envs: this
-        keeps a seeded run reproducible, because ``MRQuarterCarVectorEnv.reset(seed=None)``
-        draws fresh OS entropy for every sub-env instead of continuing its generator. Never
-        seeded: unseeded (OS entropy).
+        With a seed from :meth:`seed` pending, sub-env i is reset with it (seed + i); without one,
+        every sub-env keeps drawing roads from its own generator (so a seeded run stays
+        reproducible over later resets, as with SB3's ``DummyVecEnv``).
         """
         if any(self._options):
             raise ValueError(f"MRQuarterCarVectorEnv takes no reset options, got {self._options}")
-        seeds: list[int] | None
+        seeds: list[int] | None = None
         if any(s is not None for s in self._seeds):
             if any(s is None for s in self._seeds):
                 raise ValueError(f"seed all sub-envs or none, got {self._seeds}")
             seeds = [int(s) for s in self._seeds]  # type: ignore[arg-type]
-            self._seeded, self._resets_since_seed = seeds, 0
-        elif self._seeded is not None:
-            self._resets_since_seed += 1
-            shift = self._resets_since_seed * self.num_envs
-            seeds = [s + shift for s in self._seeded]
-        else:
-            seeds = None
         obs, info = self.venv.reset(seed=seeds)
         self.reset_infos = self._split(info, np.zeros(self.num_envs, dtype=np.bool_))
         if self._wk is not None:

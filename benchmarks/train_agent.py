@@ -1,7 +1,7 @@
 """Train a Stable-Baselines3 agent (SAC by default; TD3, PPO) on the batched quarter car.
 
     mr-train-agent [--algo sac|td3|ppo] [--total-steps N] [--seed S] [--out DIR] [--num-envs N]
-                   [--resume] [--tensorboard DIR] [--reward-weights comfort=1,road_holding=10,...]
+                   [--resume] [--tensorboard DIR] [--reward-weights comfort=1,road_holding=1,...]
     python -m benchmarks.train_agent --evaluate agents/sac_default   # held-out comparison only
 
 Training runs on :class:`benchmarks.sb3_vec_env.SB3VecEnvAdapter` (one native vector env,
@@ -9,27 +9,46 @@ ISO 8608 classes B-D at 10-30 m/s, one road per sub-env), wrapped in ``VecMonito
 ``VecNormalize`` (observations and rewards normalised; the observation statistics are saved
 with the model). The agent acts in [-1, 1], mapped by the adapter to 0-3 A.
 
+Training reward (defaults, all options): the env's cost terms with weights comfort 1,
+road_holding 1, working_space 1, effort 0 (``--reward-weights``; the env's own defaults,
+road_holding 10 and effort 0.1, rank a constant 1 A above 0 A, against comfort); the comfort term
+Wk-weighted (``--comfort wk``; the benchmark scores a_w, and the unweighted term rewards a
+skyhook gain that worsens a_w); every road weighted alike (``--reward-scale road``).
+
+Warm start (default ``--demonstration SkyhookController``): before RL, the agent is started
+from demonstrations of the classical skyhook controller (its default gains): 200,000 env steps
+of its currents plus noise fill the replay buffer and fit the observation statistics, the actor
+is behaviour-cloned on them, and (off-policy) the critic is trained on them with the actor held
+(see :func:`warm_start`). ``--demonstration none`` learns from scratch. The held-out evaluation
+runs at the first step too, so the shipped best model is never worse (on that evaluation) than
+the warm start.
+
 Seeds (all below ``TRAINING_SEED_LIMIT``; the evaluation suite's seeds are far above it):
-training sub-env i starts from road seed ``seed + i`` (the k-th resumed session from
-``seed + k * num_envs + i``); the held-out evaluation env of the ``EvalCallback`` (same road
-distribution) uses ``TRAINING_SEED_LIMIT // 2 + seed + i``, re-seeded before every evaluation so
-that every evaluation scores the same roads. ``seed`` must be in [0, TRAINING_SEED_LIMIT // 4).
+training sub-env i starts from road seed ``seed + i`` and then draws every new episode's road
+from its own generator (the k-th resumed session restarts from ``seed + k * num_envs + i``); the held-out evaluation env of the ``EvalCallback``
+(same road distribution) uses ``TRAINING_SEED_LIMIT // 2 + seed + i``, re-seeded before every
+evaluation so that every evaluation scores the same roads. ``seed`` must be in
+[0, TRAINING_SEED_LIMIT // 4).
 
 Output folder (``--out``):
 
 * ``model.zip``, ``vecnormalize.pkl``, ``observation_names.json``: the agent, loadable by
   ``controllers.sb3_agent.SB3AgentPolicy(env, path=out)``; by default the best model of the
-  held-out evaluations (``--keep last`` for the final one);
+  held-out evaluations (``--keep last`` for the final one); ``last_model.zip`` and
+  ``last_vecnormalize.pkl`` are the final one;
 * ``TRAINING.md`` and ``training.json``: command lines, seed, configuration, versions, wall time,
   the held-out evaluation curve and a check against passive 0 A on ISO class C roads;
 * ``checkpoints/``: the last two checkpoints (model, VecNormalize statistics and, off-policy,
   the replay buffer), written atomically every ``--checkpoint-freq`` env steps;
-  ``--resume`` continues from the newest complete one (at most one interval is lost; Ctrl-C or
-  SIGTERM writes a checkpoint first); ``eval/``: the ``EvalCallback`` log and best model.
+  ``--resume`` continues from the newest complete one with the run's saved configuration (only
+  ``--total-steps`` may change; at most one interval is lost; Ctrl-C or SIGTERM writes a
+  checkpoint first); ``eval/``: the ``EvalCallback`` log and best model.
 
 Performance on 2 CPU cores: SAC's cost is its gradient steps (about 5 ms each for a 64 x 64
 network here), so the default takes one gradient step of batch 512 per 16 env steps (one vector
-step of 16 sub-envs) and runs ``DEFAULT_TOTAL_STEPS`` in well under 30 minutes.
+step of 16 sub-envs), about 1,700 env steps/s: ``DEFAULT_TOTAL_STEPS`` take about 20 minutes,
+and ``--max-minutes 28`` stops a slower run (a loaded machine) so that it still ends, agent
+written, within 30 minutes. PPO runs about 10,000 (16 envs) to 45,000 (128 envs) env steps/s.
 """
 
 from __future__ import annotations
@@ -57,11 +76,12 @@ from mr_suspension_env.evaluation import TRAINING_SEED_LIMIT
 __all__ = ["main", "build_parser", "DEFAULT_CONFIG", "DEFAULT_TOTAL_STEPS", "evaluate_agent",
            "held_out_comparison", "make_train_env", "make_eval_env", "AGENT_FILES"]
 
-#: Default number of env steps of a run (SAC, 16 envs: about 20 min on 2 shared cores).
+#: Default number of env steps of a run (SAC, 16 envs: about 20 min on 2 cores).
 DEFAULT_TOTAL_STEPS = 2_000_000
-#: Reward weights used for training by default (the env's defaults; see TRAINING.md).
-DEFAULT_REWARD_WEIGHTS: dict[str, float] = {"comfort": 1.0, "road_holding": 10.0,
-                                            "working_space": 1.0, "effort": 0.1}
+#: Reward weights used for training by default. Comfort dominates (the benchmark's target is a_w;
+#: the env's default road_holding 10 and effort 0.1 make 1 A score better than 0 A, against a_w).
+DEFAULT_REWARD_WEIGHTS: dict[str, float] = {"comfort": 1.0, "road_holding": 1.0,
+                                            "working_space": 1.0, "effort": 0.0}
 #: Files of a trained agent in its folder.
 AGENT_FILES = {"model": "model.zip", "vecnormalize": "vecnormalize.pkl",
                "observation_names": "observation_names.json"}
@@ -70,12 +90,12 @@ HELD_OUT_CASES = ("iso-C-36", "iso-C-72", "iso-C-108")
 
 #: Hyperparameters per algorithm (overridable from the command line).
 DEFAULT_CONFIG: dict[str, dict[str, Any]] = {
-    "sac": {"net_arch": [64, 64], "learning_rate": 1e-3, "batch_size": 512, "buffer_size": 500_000,
+    "sac": {"net_arch": [64, 64], "learning_rate": 3e-4, "batch_size": 512, "buffer_size": 500_000,
             "learning_starts": 20_000, "gamma": 0.99, "tau": 0.005, "train_freq": 1,
-            "gradient_steps": 1, "n_steps": 1, "ent_coef": "auto_0.01"},
+            "gradient_steps": 1, "n_steps": 20, "ent_coef": "auto_0.01"},
     "td3": {"net_arch": [64, 64], "learning_rate": 1e-3, "batch_size": 512, "buffer_size": 500_000,
             "learning_starts": 20_000, "gamma": 0.99, "tau": 0.005, "train_freq": 1,
-            "gradient_steps": 1, "n_steps": 1, "action_noise": 0.1},
+            "gradient_steps": 1, "n_steps": 20, "action_noise": 0.1},
     "ppo": {"net_arch": [64, 64], "learning_rate": 3e-4, "batch_size": 1024, "n_steps": 512,
             "n_epochs": 5, "gamma": 0.99, "gae_lambda": 0.95, "use_sde": True, "sde_sample_freq": 4,
             "log_std_init": -2.0},
@@ -134,8 +154,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--reward-weights", type=_parse_weights, default=None, metavar="NAME=W,...",
                    help="training reward weights (default: " +
                         ",".join(f"{k}={v:g}" for k, v in DEFAULT_REWARD_WEIGHTS.items()) + ")")
-    p.add_argument("--reward-scale", choices=["none", "road"], default="none",
-                   help="per-road reward factor of the adapter (default none)")
+    p.add_argument("--reward-scale", choices=["none", "road"], default="road",
+                   help="per-road reward factor of the adapter (default road: every road weighs the same)")
     p.add_argument("--comfort", choices=["wk", "env"], default="wk",
                    help="comfort term of the training reward: Wk-weighted (default) or the env's unweighted")
     p.add_argument("--duration", type=float, default=10.0, help="episode length [s] (default 10)")
@@ -146,6 +166,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument(f"--{name}", type=kind, default=None,
                        help="override the algorithm's default" + (
                            " (PPO: rollout steps per env; SAC/TD3: n-step returns)" if name == "n-steps" else ""))
+    p.add_argument("--ent-coef", default=None, help="SAC entropy coefficient: a number, 'auto' or 'auto_<init>'")
     p.add_argument("--use-sde", type=lambda t: t.lower() in ("1", "true", "yes"), default=None,
                    metavar="BOOL", help="generalised state-dependent exploration (PPO default true)")
     p.add_argument("--log-std-init", type=float, default=None, help="initial log std of the policy (PPO)")
@@ -175,7 +196,9 @@ def _config(args: argparse.Namespace) -> dict[str, Any]:
                  "buffer_size": args.buffer_size, "learning_starts": args.learning_starts,
                  "gamma": args.gamma, "train_freq": args.train_freq, "gradient_steps": args.gradient_steps,
                  "n_steps": args.n_steps, "n_epochs": args.n_epochs,
-                 "use_sde": args.use_sde, "log_std_init": args.log_std_init}
+                 "use_sde": args.use_sde, "log_std_init": args.log_std_init,
+                 "ent_coef": None if args.ent_coef is None else (
+                     args.ent_coef if args.ent_coef.startswith("auto") else float(args.ent_coef))}
     for key, value in overrides.items():
         if value is not None:
             if key not in algo:
@@ -266,7 +289,8 @@ def _callbacks(config: Mapping[str, Any], out: Path, eval_env: Any, state: dict[
 
         def _init_callback(self) -> None:
             super()._init_callback()
-            self.done_index = self.num_timesteps // self.every
+            # a new run is evaluated at its first step too (the warm start is a candidate)
+            self.done_index = self.num_timesteps // self.every if self.num_timesteps else -1
 
         def _on_step(self) -> bool:
             index = self.num_timesteps // self.every
@@ -477,13 +501,20 @@ def _classical() -> dict[str, Any]:
 
 
 def evaluate_agent(agent_dir: Path, policies: Mapping[str, Any], n_seeds: int = 5,
-                   cases: Sequence[str] = HELD_OUT_CASES) -> dict[str, dict[str, Any]]:
+                   cases: Sequence[str] = HELD_OUT_CASES,
+                   observation: Sequence[str] | None = None) -> dict[str, dict[str, Any]]:
     """a_w (``body_acc_wk_rms``) and DLC of the agent in ``agent_dir`` and of ``policies``
     (name -> factory ``make(env)``) on the suite's evaluation seeds of ``cases``: per case and
-    over all, means over seeds. A policy whose factory raises ValueError (e.g. it needs a signal
-    the default observation lacks) is reported with its error."""
+    over all, means over seeds. Every policy drives the same env, observing ``observation`` (by
+    default the env's default signals plus ``tire_deflection``, which the clipped LQR needs; each
+    policy reads its own signals by name). A policy whose factory raises ValueError is reported
+    with its error."""
     from controllers.sb3_agent import SB3AgentPolicy
     from mr_suspension_env.evaluation import ROAD_CASES, evaluate_policy_on_suite
+    from mr_suspension_env.simulation import DEFAULT_OBSERVATION
+
+    if observation is None:
+        observation = (*DEFAULT_OBSERVATION, "tire_deflection")
 
     chosen = [ROAD_CASES[name] for name in cases]
     factories = dict(policies)
@@ -491,7 +522,8 @@ def evaluate_agent(agent_dir: Path, policies: Mapping[str, Any], n_seeds: int = 
     results: dict[str, dict[str, Any]] = {}
     for name, make in factories.items():
         try:
-            result = evaluate_policy_on_suite(make, name=name, cases=chosen, n_seeds=n_seeds)
+            result = evaluate_policy_on_suite(make, name=name, cases=chosen, n_seeds=n_seeds,
+                                              env_kwargs={"observation": tuple(observation)})
         except ValueError as error:
             results[name] = {"error": str(error).split(".")[0]}
             continue
@@ -524,7 +556,9 @@ def held_out_comparison(agent_dir: Path, n_seeds: int = 10, classical: bool = Tr
     lines += ["| " + " | ".join(row) + " |" for row in rows]
     note = (f"\nMeans over {n_seeds} evaluation seeds per case (seeds from EVALUATION_SEED_BASE, never "
             "used in training); a_w = ISO 2631-1 Wk-weighted RMS body acceleration [m/s^2], "
-            "DLC = sigma(dynamic tire load) / static load.\n")
+            "DLC = sigma(dynamic tire load) / static load. Controllers with their default gains; every "
+            "policy reads its signals by name from the same observation (the default signals plus "
+            "tire_deflection, for the clipped LQR).\n")
     return "\n".join(lines) + "\n" + note, results
 
 
@@ -624,9 +658,11 @@ def warm_start(model: Any, env: Any, config: Mapping[str, Any]) -> dict[str, Any
         else:
             distribution = policy.get_distribution(obs_t)
             bc = th.nn.functional.mse_loss(distribution.distribution.mean, target_t)
+            loss = bc
             value_rows = rows[rows < len(returns)]
-            values = policy.predict_values(th.as_tensor(x[value_rows], device=policy.device)).flatten()
-            loss = bc + 0.5 * th.nn.functional.mse_loss(values, th.as_tensor(returns[value_rows]))
+            if value_rows.size:
+                values = policy.predict_values(th.as_tensor(x[value_rows], device=policy.device)).flatten()
+                loss = loss + 0.5 * th.nn.functional.mse_loss(values, th.as_tensor(returns[value_rows]))
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
@@ -683,7 +719,7 @@ def _training_report(out: Path, record: Mapping[str, Any]) -> None:
         lines += ["", f"Warm start: {warm['env_steps']:,} env steps of {warm['controller']} demonstrations "
                       f"(not counted in the env steps above), {warm['bc_steps']:,} behaviour-cloning steps "
                       f"(final MSE {warm['bc_mse']:.4f}), {warm['critic_warmup_steps']:,} critic warm-up steps, "
-                      f"{warm['wall_time_s']:.0f} s."]
+                      f"{warm['wall_time_s']:.0f} s; RL updates then start at the first step (learning_starts 0)."]
     lines += ["", f"Seed: {record['config']['seed']}. Shipped model: {record['shipped']}.", "",
               "## Configuration", "", "```json", json.dumps(record["config"], indent=2), "```", "",
               "## Versions", "", "```json", json.dumps(record["versions"], indent=2), "```", ""]
@@ -767,8 +803,10 @@ def _run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     remaining = max(0, config["total_steps"] - start_step)
     try:
         if remaining:
+            # off-policy logs count episodes, which end num_envs at a time: one table per round
+            log_interval = config["num_envs"] if config["algo"] in OFF_POLICY else 1
             model.learn(remaining, callback=callbacks, reset_num_timesteps=marker is None,
-                        progress_bar=args.progress_bar, tb_log_name=config["algo"])
+                        progress_bar=args.progress_bar, tb_log_name=config["algo"], log_interval=log_interval)
     except (KeyboardInterrupt, _Interrupted):
         status = "interrupted"
         print("mr-train-agent: interrupted; writing a checkpoint (continue with --resume)", file=sys.stderr)

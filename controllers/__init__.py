@@ -9,7 +9,8 @@ unchanged. See ``controllers.base`` for the contract.
 Laws: ``PassiveController`` (constant current), ``SkyhookController`` (eq. 28),
 ``SensitivityController`` (the paper's eqs. 4-15), and beyond the paper ``GroundhookController``,
 ``HybridController``, ``ADDController``, ``SHADDController``, ``ClippedLQRController``.
-``sensitivity_closed_loop_jacobian`` checks the stability claim of eq. (27).
+``sensitivity_closed_loop_jacobian`` checks the stability claim of eq. (27). ``SB3AgentPolicy``
+wraps a trained Stable-Baselines3 agent (``agents/``) in the same API.
 """
 
 from __future__ import annotations
@@ -54,3 +55,9 @@ CONTROLLERS = {cls.__name__: cls for cls in (
     PassiveController, SkyhookController, SensitivityController, GroundhookController,
     HybridController, ADDController, SHADDController, ClippedLQRController)}
 __all__.append("CONTROLLERS")
+
+# The SB3 agent as a policy of the same API (stable-baselines3 is imported only when an agent
+# is loaded: install the "rl" extra for it).
+from .sb3_agent import SB3AgentPolicy  # noqa: E402
+
+__all__.append("SB3AgentPolicy")

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import json
 import pickle
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -148,9 +149,13 @@ class SB3AgentPolicy:
         algorithms = {"sac": SAC, "td3": TD3, "ppo": PPO}
         if self.algo not in algorithms:
             raise ValueError(f"unknown algorithm {self.algo!r} in {self.path}; known: {sorted(algorithms)}")
-        # schedules are not needed for inference; replacing them avoids unpickling old closures
-        custom = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0}
-        model = algorithms[self.algo].load(str(model_path), device=device, custom_objects=custom)
+        # schedules are not needed for inference (replacing them avoids unpickling old closures),
+        # nor is a replay buffer (buffer_size 1: nothing large is allocated)
+        custom = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0,
+                  "buffer_size": 1}
+        with warnings.catch_warnings():  # SB3 warns spuriously about n_steps when loading n-step models
+            warnings.filterwarnings("ignore", message=r"`n_steps=\d+` is ignored")
+            model = algorithms[self.algo].load(str(model_path), device=device, custom_objects=custom)
         space = model.observation_space
         if space.shape != (len(self.trained_observation_names),):
             raise ValueError(f"{model_path}: the model observes {space.shape}, but observation_names.json "

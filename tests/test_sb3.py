@@ -149,7 +149,7 @@ def test_seeding_same_seed_same_observations_applied_at_next_reset():
     e.seed(100)
     e.reset()
     assert not np.array_equal(_rollout(e), _rollout(d))
-    # a reset without a new seed stays reproducible (seed + num_envs)
+    # a reset without a new seed continues each sub-env's generator: still reproducible
     a.reset(), d.reset()
     assert np.array_equal(_rollout(a), _rollout(d))
 
@@ -175,6 +175,30 @@ def test_reward_scale_road():
     assert rewards[1] == pytest.approx(0.5 * raw, rel=1e-5)
 
 
+def test_wk_comfort_replaces_the_env_comfort_term_and_restarts_each_episode():
+    from scipy import signal
+
+    from benchmarks.sb3_vec_env import wk_control_rate_sos
+
+    env = SB3VecEnvAdapter(2, road="iso-C-72", comfort="wk", reward_weights={"comfort": 2.0}, **SHORT)
+    env.seed(11)
+    env.reset()
+    actions = np.random.default_rng(1).uniform(-1, 1, (30, 2, 1)).astype(np.float32)
+    steps = [env.step(a) for a in actions]
+    sos = wk_control_rate_sos(0.005)
+    for i in range(2):
+        acc = np.array([s[3][i]["body_acc"] for s in steps])
+        expected_wk = np.concatenate([-2.0 * signal.sosfilt(sos, acc[:20]) ** 2,
+                                      -2.0 * signal.sosfilt(sos, acc[20:]) ** 2])
+        got_wk = np.array([s[3][i]["reward_comfort_wk"] for s in steps])
+        assert np.allclose(got_wk, expected_wk, rtol=1e-9, atol=1e-12)
+        others = np.array([sum(s[3][i][f"reward_{t}"] for t in ("road_holding", "working_space", "effort"))
+                           for s in steps])
+        assert np.allclose([s[1][i] for s in steps], others + expected_wk, rtol=1e-5, atol=1e-6)
+    with pytest.raises(ValueError, match="comfort"):
+        SB3VecEnvAdapter(2, comfort="iso", **SHORT)
+
+
 def test_sb3_wrappers_and_checks_work_on_the_adapter():
     env = VecCheckNan(VecFrameStack(VecNormalize(VecMonitor(SB3VecEnvAdapter(2, **SHORT))), 2),
                       raise_exception=True)
@@ -196,7 +220,8 @@ def test_sb3_wrappers_and_checks_work_on_the_adapter():
 TINY = ["--total-steps", "200", "--num-envs", "2", "--eval-envs", "2", "--eval-freq", "100",
         "--checkpoint-freq", "100", "--learning-starts", "50", "--net", "8", "--batch-size", "16",
         "--buffer-size", "500", "--duration", "0.2", "--no-progress-bar", "--verbose", "0",
-        "--held-out-seeds", "0", "--seed", "3"]
+        "--held-out-seeds", "0", "--seed", "3", "--demo-steps", "64", "--bc-steps", "5",
+        "--critic-warmup-steps", "5"]
 
 
 @pytest.fixture(scope="module")
@@ -215,6 +240,7 @@ def test_train_main_writes_the_agent_and_the_report(tiny_agent: Path):
     record = json.loads((tiny_agent / "training.json").read_text())
     assert record["status"] == "finished" and record["timesteps"] >= 200
     assert record["config"]["seed"] == 3 and record["versions"]["stable-baselines3"]
+    assert record["warm_start"]["controller"] == "SkyhookController" and record["warm_start"]["env_steps"] == 64
     assert record["sessions"][0]["command"].startswith("mr-train-agent --total-steps 200")
     assert record["wall_time_s"] > 0
     assert "mr-train-agent --total-steps 200" in (tiny_agent / "TRAINING.md").read_text()
@@ -231,7 +257,7 @@ def test_resume_continues_from_the_last_checkpoint(tiny_agent: Path, tmp_path: P
     record = json.loads((out / "training.json").read_text())
     assert [s["start_step"] for s in record["sessions"]] == [0, 200]
     assert record["timesteps"] >= 300
-    assert record["evaluations"]["timesteps"][:2] == [100, 200]  # the earlier evaluations are kept
+    assert record["evaluations"]["timesteps"][:3] == [2, 100, 200]  # the earlier evaluations are kept
 
 
 @pytest.mark.parametrize("algo", ["td3", "ppo"])
@@ -249,6 +275,12 @@ def test_other_algorithms_train(tmp_path: Path, algo: str):
     assert action.shape == (1,) and 0.0 <= action[0] <= 3.0
 
 
+def test_training_from_scratch_without_demonstrations(tmp_path: Path):
+    assert train_agent.main([*TINY, "--demonstration", "none", "--eval-freq", "0", "--out", str(tmp_path)]) == 0
+    record = json.loads((tmp_path / "training.json").read_text())
+    assert record["warm_start"] is None and "last" in record["shipped"]
+
+
 def test_seed_must_stay_below_the_training_limit(tmp_path: Path):
     with pytest.raises(SystemExit, match="TRAINING_SEED_LIMIT"):
         train_agent.main([*TINY, "--seed", str(TRAINING_SEED_LIMIT), "--out", str(tmp_path)])
@@ -256,6 +288,7 @@ def test_seed_must_stay_below_the_training_limit(tmp_path: Path):
 
 # ----------------------------------------------------------------------------------- policy
 
+@pytest.mark.filterwarnings("ignore:`n_steps=:UserWarning")
 def test_policy_round_trip_matches_the_model_on_normalised_observations(tiny_agent: Path):
     env = SB3VecEnvAdapter(3, **SHORT)
     env.seed(5)
