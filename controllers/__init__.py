@@ -58,6 +58,6 @@ __all__.append("CONTROLLERS")
 
 # The SB3 agent as a policy of the same API (stable-baselines3 is imported only when an agent
 # is loaded: install the "rl" extra for it).
-from .sb3_agent import SB3AgentPolicy  # noqa: E402
+from .sb3_agent import SB3AgentPolicy  # noqa: E402, F401  (in __all__)
 
 __all__.append("SB3AgentPolicy")

@@ -48,7 +48,8 @@ from numpy.typing import NDArray
 from mr_suspension_env.damper import Damper
 from mr_suspension_env.params import QuarterCarParams
 
-__all__ = ["Controller", "EnvDescription", "describe_env", "check_gain", "check_choice"]
+__all__ = ["Controller", "EnvDescription", "describe_env", "check_gain", "check_choice",
+           "check_observations"]
 
 _DESCRIPTION_FIELDS = ("observation_names", "control_dt", "damper", "params")
 
@@ -139,6 +140,23 @@ def check_gain(name: str, value: object, *, positive: bool = False, nonnegative:
     return result
 
 
+def check_observations(observation: Any, names: Sequence[str]) -> tuple[NDArray[np.float64], bool]:
+    """One observation (k,) or a batch (n, k) with entries ``names`` as a float64 (n, k) array,
+    and whether it was a single one; a wrong shape or a non-finite entry raises ValueError."""
+    obs = np.asarray(observation, dtype=np.float64)
+    single = obs.ndim == 1
+    if single:
+        obs = obs[None, :]
+    if obs.ndim != 2 or obs.shape[1] != len(names):
+        raise ValueError(f"observation must have shape ({len(names)},) or (n, {len(names)}) "
+                         f"(entries {list(names)}), got {np.shape(observation)}")
+    if not np.all(np.isfinite(obs)):
+        rows, cols = np.nonzero(~np.isfinite(obs))
+        raise ValueError(f"observation must be finite; got {obs[rows[0], cols[0]]!r} in row {rows[0]}, "
+                         f"entry {names[cols[0]]!r}")
+    return obs, single
+
+
 def check_choice(name: str, value: object, choices: Sequence[str]) -> str:
     """``value`` if it is one of ``choices``, else ``ValueError`` naming ``name``."""
     if not isinstance(value, str) or value not in choices:
@@ -198,17 +216,7 @@ class Controller:
                 deterministic: bool = True) -> tuple[NDArray[np.float32], Any]:
         """Currents [A] for one observation (obs_dim,) -> (1,) or a batch (n, obs_dim) -> (n, 1),
         float32 in [0, max_current]; ``state`` is returned unchanged. See the module docstring."""
-        obs = np.asarray(observation, dtype=np.float64)
-        single = obs.ndim == 1
-        if single:
-            obs = obs[None, :]
-        if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
-            raise ValueError(f"observation must have shape ({self.obs_dim},) or (n, {self.obs_dim}) "
-                             f"(entries {list(self.observation_names)}), got {np.shape(observation)}")
-        if not np.all(np.isfinite(obs)):
-            rows, cols = np.nonzero(~np.isfinite(obs))
-            raise ValueError(f"observation must be finite; got {obs[rows[0], cols[0]]!r} in row {rows[0]}, "
-                             f"entry {self.observation_names[cols[0]]!r}")
+        obs, single = check_observations(observation, self.observation_names)
         n = obs.shape[0]
         if n != self._batch_size:
             self._allocate(n)

@@ -39,6 +39,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .base import check_observations
+
 __all__ = ["SB3AgentPolicy", "DEFAULT_AGENT_DIR", "AGENT_FILES", "observation_names_of"]
 
 #: The shipped agent (a folder beside this package in the source tree).
@@ -172,17 +174,7 @@ class SB3AgentPolicy:
     def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[NDArray[np.float32], Any]:
         """Currents [A]: (obs_dim,) -> (1,), (n, obs_dim) -> (n, 1); ``state`` unchanged."""
-        obs = np.asarray(observation, dtype=np.float64)
-        single = obs.ndim == 1
-        if single:
-            obs = obs[None, :]
-        if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
-            raise ValueError(f"observation must have shape ({self.obs_dim},) or (n, {self.obs_dim}) "
-                             f"(entries {list(self.observation_names)}), got {np.shape(observation)}")
-        if not np.all(np.isfinite(obs)):
-            rows, cols = np.nonzero(~np.isfinite(obs))
-            raise ValueError(f"observation must be finite; got {obs[rows[0], cols[0]]!r} in row {rows[0]}, "
-                             f"entry {self.observation_names[cols[0]]!r}")
+        obs, single = check_observations(observation, self.observation_names)
         action, _ = self.model.predict(self.normalise(obs), deterministic=deterministic)
         a = np.clip(np.asarray(action, dtype=np.float64).reshape(obs.shape[0], 1), -1.0, 1.0)
         current = np.clip((a + 1.0) * (0.5 * self.max_current), 0.0, self.max_current).astype(np.float32)

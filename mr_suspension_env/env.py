@@ -11,13 +11,13 @@ import numpy as np
 from gymnasium import logger, spaces
 from numpy.typing import NDArray
 
-from .damper import Damper, PolynomialMRDamper
+from .damper import Damper
 from .dynamics import COST_NAMES, SIGNAL_INDEX
 from .episode import single_episode_metrics
 from .params import QuarterCarParams
 from .render import render_frame
 from .roads import Road, make_road
-from .simulation import DEFAULT_OBSERVATION, Simulation, SuspensionTask, TaskDescription, check_command
+from .simulation import DEFAULT_OBSERVATION, Simulation, SuspensionTask, TaskDescription, make_task, check_command
 
 __all__ = ["MRQuarterCarEnv", "observation_space_for", "INFO_SIGNALS"]
 
@@ -131,12 +131,9 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
                              f"got {render_mode!r}")
         if road is not None and not isinstance(road, (Road, str)):
             raise TypeError(f"road must be a Road or a road name, got {road!r}")
-        self.task = SuspensionTask(
-            params=QuarterCarParams() if params is None else params,
-            damper=PolynomialMRDamper() if damper is None else damper,
-            road=make_road("iso-C") if road is None else road,
-            sim_dt=sim_dt, control_dt=control_dt, duration=duration,
-            observation=observation, reward_weights=reward_weights)
+        self.task = make_task(params=params, damper=damper, road=road, sim_dt=sim_dt,
+                              control_dt=control_dt, duration=duration, observation=observation,
+                              reward_weights=reward_weights)
         self.render_mode = render_mode
         self.action_space = spaces.Box(0.0, self.task.max_current, (1,), np.float32)
         self.observation_space = observation_space_for(self.task)

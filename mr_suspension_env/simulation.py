@@ -13,6 +13,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -29,6 +30,7 @@ __all__ = [
     "DEFAULT_REWARD_WEIGHTS",
     "OBSERVABLE_SIGNALS",
     "SuspensionTask",
+    "make_task",
     "TaskDescription",
     "Simulation",
 ]
@@ -183,6 +185,14 @@ class SuspensionTask:
         """Raise unless a per-car road sequence has exactly n entries."""
         if isinstance(self.road, tuple) and len(self.road) != n:
             raise ValueError(f"road has {len(self.road)} entries but there are {n} cars")
+
+
+def make_task(*, params: QuarterCarParams | None = None, damper: Damper | None = None,
+              road: Road | str | Sequence[Road | str] | None = None, **settings: Any) -> SuspensionTask:
+    """A SuspensionTask from env arguments, None meaning the default (Table 1, the paper's
+    damper, ISO 8608 class C at 20 m/s); ``settings`` are SuspensionTask's other fields."""
+    given = {"params": params, "damper": damper, "road": road}
+    return SuspensionTask(**{k: v for k, v in given.items() if v is not None}, **settings)
 
 
 class TaskDescription:

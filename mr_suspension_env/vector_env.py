@@ -12,13 +12,13 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from .damper import Damper, PolynomialMRDamper
+from .damper import Damper
 from .env import DEFAULT_MAX_EPISODE_STEPS
 from .env import _INFO_INDEX, INFO_SIGNALS, NON_FINITE_REWARD, REWARD_TERM_KEYS, observation_space_for
 from .episode import batch_episode_metrics
 from .params import QuarterCarParams
-from .roads import Road, make_road
-from .simulation import DEFAULT_OBSERVATION, Simulation, SuspensionTask, TaskDescription, check_commands
+from .roads import Road
+from .simulation import DEFAULT_OBSERVATION, Simulation, TaskDescription, make_task, check_commands
 
 __all__ = ["MRQuarterCarVectorEnv"]
 
@@ -95,12 +95,9 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
             raise ValueError(f"autoreset_mode must be NEXT_STEP or SAME_STEP, got {autoreset_mode!r}") from error
         if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
             raise ValueError(f"autoreset_mode must be NEXT_STEP or SAME_STEP, got {mode!r}")
-        self.task = SuspensionTask(
-            params=QuarterCarParams() if params is None else params,
-            damper=PolynomialMRDamper() if damper is None else damper,
-            road=make_road("iso-C") if road is None else road,
-            sim_dt=sim_dt, control_dt=control_dt, duration=duration,
-            observation=observation, reward_weights=reward_weights)
+        self.task = make_task(params=params, damper=damper, road=road, sim_dt=sim_dt,
+                              control_dt=control_dt, duration=duration, observation=observation,
+                              reward_weights=reward_weights)
         self.num_envs = int(num_envs)
         self.task.check_road_count(self.num_envs)
         self.max_steps = self.task.n_steps
