@@ -309,27 +309,31 @@ class Simulation:
         Raises if an active car's episode is already over."""
         observation = np.empty((self.n, self._obs_width), dtype=np.float32)
         index = self.step_index
-        if self.n == 1 and active is None:  # the single env's fast path
+        if active is None and (self.n == 1 or self._synchronous):  # the usual case: one call
             period = int(index[0])
-            if period >= self.task.n_steps:
+            if period >= self.task.n_steps:  # the road samples end with the episode
                 raise RuntimeError("the episode is over: reset before advancing")
-            ended = advance_cars(self.state, self.command, self._all, self.road, period,
-                                 self.constants, self.signals, self.history,
-                                 self.task.observation_index, observation, self.returns,
-                                 self.flags, 0, 1)
-            index[0] = period + 1
-            return observation, ended
-        mask = self._all if active is None else active
-        if active is None and self._synchronous:  # the usual case: every car at the same time
-            groups = [(int(index[0]), mask)]
-        else:
-            periods = index[mask]
-            if periods.size == 0:
-                groups = []
-            elif periods.min() == periods.max():
-                groups = [(int(periods[0]), mask)]
+            if self.n == 1:
+                ended = advance_cars(self.state, self.command, self._all, self.road, period,
+                                     self.constants, self.signals, self.history,
+                                     self.task.observation_index, observation, self.returns,
+                                     self.flags, 0, 1)
             else:
-                groups = [(int(p), mask & (index == p)) for p in np.unique(periods)]
+                ended = advance_batch(self.state, self.command, self._all, self.road, period,
+                                      self.constants, self.signals, self.history,
+                                      self.task.observation_index, observation, self.returns,
+                                      self.flags, self.parallel)
+            index += 1
+            return observation, ended
+        # Some cars inactive, or cars at different periods: one kernel call per period.
+        mask = self._all if active is None else active
+        periods = index[mask]
+        if periods.size == 0:
+            groups = []
+        elif periods.min() == periods.max():
+            groups = [(int(periods[0]), mask)]
+        else:
+            groups = [(int(p), mask & (index == p)) for p in np.unique(periods)]
         if groups and groups[-1][0] >= self.task.n_steps:  # the road samples end with the episode
             raise RuntimeError("a car had finished its episode: reset it before advancing")
         if active is not None and not active.all():  # inactive cars report zeros
@@ -338,22 +342,16 @@ class Simulation:
             self.returns[:, idle] = 0.0
             self.flags[:, idle] = False
         ended = 0
-        keep = None if active is None or len(groups) > 1 else self.signals.copy()
         for period, cars in groups:
-            if len(groups) > 1:
-                keep = self.signals.copy()
+            keep = self.signals.copy()
             ended += advance_batch(
                 self.state, self.command, cars, self.road, period, self.constants, self.signals,
                 self.history, self.task.observation_index, observation, self.returns, self.flags,
                 self.parallel)
-            if keep is not None:  # the kernel rewrites some signal rows of every car: restore
-                idle = ~cars
-                self.signals[:, idle] = keep[:, idle]
-        if active is None:
-            index += 1
-        else:
-            index[mask] += 1
-            self._synchronous = bool(index.min() == index.max())
+            idle = ~cars  # the kernel rewrites some signal rows of every car: restore the others
+            self.signals[:, idle] = keep[:, idle]
+        index[mask] += 1
+        self._synchronous = bool(index.min() == index.max())
         return observation, ended
 
     @property
