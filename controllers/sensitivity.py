@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mr_suspension_env.damper import Damper
-from mr_suspension_env.dynamics import QuarterCarModel
+from mr_suspension_env.dynamics import BODY_VEL, WHEEL_VEL, QuarterCarModel
 from mr_suspension_env.params import QuarterCarParams
 
 from .base import Controller, check_choice, check_gain
@@ -57,6 +57,15 @@ CLOSED_LOOP_STATE_NAMES = ("x1 = z_s - z_u", "x2 = z_s'", "x3 = z_u - z_r", "x4 
                            "x5 = I", "x6 = s", "x7 = s'")
 
 
+def sensitivity_acceleration(s: ArrayLike, s_rate: ArrayLike, v: ArrayLike, current: ArrayLike,
+                             sprung_mass: float, spring_stiffness: float, damper: Damper) -> NDArray[np.float64]:
+    """s'' from eq. (14): -(F_v(v, I) s' + k_s s + F_I(v)) / m_s, F_v, F_I of eqs. (10)-(11)."""
+    c = np.asarray(damper.dforce_dv(v, current), dtype=np.float64)        # eq. (10)
+    g = np.asarray(damper.dforce_dcurrent(v), dtype=np.float64)           # eq. (11)
+    return -(c * np.asarray(s_rate, dtype=np.float64) + spring_stiffness * np.asarray(s, dtype=np.float64)
+             + g) / sprung_mass
+
+
 def sensitivity_step(s: ArrayLike, s_rate: ArrayLike, v: ArrayLike, current: ArrayLike, dt: float,
                      sprung_mass: float, spring_stiffness: float, damper: Damper
                      ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
@@ -84,7 +93,7 @@ def sensitivity_step(s: ArrayLike, s_rate: ArrayLike, v: ArrayLike, current: Arr
     det = 1.0 + h * c / m + h * h * k / m
     s_new = ((1.0 + h * c / m) * r1 + h * r2) / det
     p_new = (r2 - (h * k / m) * r1) / det
-    acc_new = -(c * p_new + k * s_new + g) / m                            # eq. (14): s''
+    acc_new = sensitivity_acceleration(s_new, p_new, v, current, m, k, damper)  # eq. (14): s''
     return s_new, p_new, acc_new
 
 
@@ -270,10 +279,10 @@ def sensitivity_closed_loop_rhs(X: ArrayLike, params: QuarterCarParams, damper: 
     model = QuarterCarModel(params, damper)
     plant_state = np.array([x1 + x3, x2, x3, x4, x5])          # (z_s, z_s', z_u, z_u', I), z_r = 0
     dz = model.rhs(plant_state, x5)                             # eqs. (1)-(2); command = I: no lag
-    body_acc, wheel_acc = dz[1], dz[3]
+    body_acc, wheel_acc = dz[BODY_VEL], dz[WHEEL_VEL]            # d/dt of the velocity rows
     v = x2 - x4                                                 # deflection rate
-    ms, ks = params.sprung_mass, params.spring_stiffness
-    s_acc = -(float(damper.dforce_dv(v, x5)) * x7 + ks * x6 + float(damper.dforce_dcurrent(v))) / ms  # eq. (14)
+    s_acc = float(sensitivity_acceleration(x6, x7, v, x5, params.sprung_mass,
+                                           params.spring_stiffness, damper))  # eq. (14)
     w = x2 if velocity == "signed" else abs(x2)
     return np.array([
         x2 - x4,                                                # x1' = z_s' - z_u'
