@@ -3,17 +3,24 @@
 Every policy drives the same road realisations (one evaluation seed per road and seed index,
 disjoint from the tuning and training seeds); each (policy, road) is run for several seeds and
 reported as the mean with a 95 % Student-t confidence interval. All runs of a policy go through
-one native vector env. Outputs (``--out``, default ``results/compare``), written atomically:
-``table.md`` (also printed), ``results.csv`` (every metric, mean and CI per policy and road),
+one native vector env. Outputs, written atomically to ``--out`` (default ``runs/compare/``,
+untracked; ``--update-reference`` writes the committed reference ``results/compare/`` instead,
+with the default options only): ``table.md`` (also printed), ``results.csv`` (every metric, mean and CI per policy and road),
 ``results.json`` (the same plus the per-seed values and the run's configuration), and PNG plots
 (metrics relative to passive 0 A per road, time histories over the 50 mm bump, body-acceleration
 PSDs on ISO class C at 72 km/h) when matplotlib is installed.
 
     mr-compare-policies [--quick] [--roads iso-C-72 bump-50mm] [--policies skyhook passive-0A]
-                        [--seeds 5] [--duration 10] [--out results/compare]
+                        [--seeds 5] [--duration 10] [--out runs/compare | --update-reference]
 """
 
 from __future__ import annotations
+
+import sys
+
+if not __package__:  # run by path: the relative imports below need the package
+    print("run it as `python -m benchmarks.compare_policies` or `mr-compare-policies`", file=sys.stderr)
+    raise SystemExit(2)
 
 import argparse
 import io
@@ -29,7 +36,8 @@ from mr_suspension_env.evaluation import (QUICK_SUITE, ROAD_SUITE, EvaluationRes
                                           evaluate_policy_on_suite, summarise)
 from mr_suspension_env.metrics import EPISODE_METRIC_UNITS
 
-from .reporting import markdown_table, provenance, write_atomic, write_csv, write_json
+from .reporting import (add_output_arguments, markdown_table, output_folder, provenance, write_atomic,
+                        write_csv, write_json)
 
 #: Observation of the benchmark env: what every shipped policy needs (controllers look their
 #: signals up by name, so a superset is fine).
@@ -251,18 +259,23 @@ def main(argv: Sequence[str] | None = None) -> None:
 
 def cli(argv: Sequence[str] | None = None) -> dict[str, EvaluationResult]:
     """Parse ``argv``, run, write the outputs; return the results by policy."""
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(prog="mr-compare-policies", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="smoke run: 2 roads, 2 seeds, 4 policies")
     parser.add_argument("--roads", nargs="+", help="road names (default: the whole suite)")
     parser.add_argument("--policies", nargs="+", help="policy names (default: all)")
     parser.add_argument("--seeds", type=int, default=None, help="seeds per road (default 5, quick 2)")
     parser.add_argument("--duration", type=float, default=10.0, help="episode length [s] (default 10)")
-    parser.add_argument("--out", type=Path, default=Path("results/compare"), help="output folder")
+    add_output_arguments(parser, "compare")
     parser.add_argument("--agent", type=Path, default=DEFAULT_AGENT, help="folder of the SB3 agent")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
+    out = output_folder(parser, args, "compare", ignore=("no_progress",))
     roads = args.roads or [case.name for case in (QUICK_SUITE if args.quick else ROAD_SUITE)]
     all_policies = list(policy_factories(args.agent))
+    if args.update_reference and "sac-agent" not in all_policies:
+        raise SystemExit("mr-compare-policies: --update-reference needs stable-baselines3 (the rl extra), "
+                         "so that the shipped agent stays in the reference results/compare/")
     policies = args.policies or (["passive-0A", "passive-3A", "skyhook", "sensitivity"] if args.quick
                                  else all_policies)
     n_seeds = args.seeds or (2 if args.quick else 5)
@@ -270,10 +283,10 @@ def cli(argv: Sequence[str] | None = None) -> dict[str, EvaluationResult]:
     results = run(policies, roads, n_seeds, args.duration, progress=not args.no_progress, agent=args.agent)
     config = {"roads": roads, "policies": policies, "seeds_per_road": n_seeds, "duration": args.duration,
               "quick": args.quick, "observation": list(BENCHMARK_OBSERVATION)}
-    text = write_outputs(results, args.out, config)
+    text = write_outputs(results, out, config)
     print(text)
     print(f"{len(policies)} policies x {len(roads)} roads x {n_seeds} seeds in "
-          f"{time.perf_counter() - start:.1f} s; files in {args.out}/")
+          f"{time.perf_counter() - start:.1f} s; files in {out}/")
     return results
 
 

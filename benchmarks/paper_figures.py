@@ -8,13 +8,20 @@ and ``amplitude_study`` shows how the nonlinear responses change at 5, 10 and 20
 gives no damping values for Fig. 6 either: 500, 1500 and 3000 N s/m here. "Passive" in Figs. 8,
 10, 13 and 14 is the MR damper at 0 A (the semi-active damper's passive mode).
 
-Writes PNG figures and ``report.md`` (each qualitative claim of Section 5: reproduced or not,
-with the numbers) to ``--out`` (default results/paper).
+Writes PNG figures, ``responses.json`` and ``report.md`` (each qualitative claim of Section 5:
+reproduced or not, with the numbers) to ``--out`` (default ``runs/paper/``, untracked;
+``--update-reference`` writes the committed reference ``results/paper/`` instead).
 
-    python -m benchmarks.paper_figures [--out results/paper]
+    python -m benchmarks.paper_figures [--out runs/paper | --update-reference]
 """
 
 from __future__ import annotations
+
+import sys
+
+if not __package__:  # run by path: the relative imports below need the package
+    print("run it as `python -m benchmarks.paper_figures`", file=sys.stderr)
+    raise SystemExit(2)
 
 import argparse
 import io
@@ -28,7 +35,8 @@ import numpy as np
 from mr_suspension_env import LinearDamper, PolynomialMRDamper, QuarterCarParams
 from mr_suspension_env.frequency_response import frequency_response
 
-from .reporting import markdown_table, provenance, write_atomic, write_json
+from .reporting import (add_output_arguments, display_path, markdown_table, output_folder, provenance,
+                        write_atomic, write_json)
 
 N_FREQUENCIES = 32
 FREQUENCIES = np.geomspace(0.5, 20.0, N_FREQUENCIES)
@@ -286,18 +294,20 @@ def report(r: dict[str, Any], rows: list[tuple[str, str, str]], written: list[st
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--out", type=Path, default=Path("results/paper"))
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.paper_figures", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_output_arguments(parser, "paper")
     args = parser.parse_args(argv)
+    out = output_folder(parser, args, "paper")
     start = time.perf_counter()
     r = compute()
     rows = claims(r)
-    written = figures(r, args.out)
+    written = figures(r, out)
     seconds = time.perf_counter() - start
     text = report(r, rows, written, seconds)
-    write_atomic(args.out / "report.md", text)
-    write_json(args.out / "responses.json", {
-        "config": provenance({"out": str(args.out)}), "frequencies": FREQUENCIES.tolist(),
+    write_atomic(out / "report.md", text)
+    write_json(out / "responses.json", {
+        "config": provenance({"out": display_path(out)}), "frequencies": FREQUENCIES.tolist(),
         "fig6": {str(k): v.tolist() for k, v in r["fig6"].items()},
         "fig9": {str(k): v.tolist() for k, v in r["fig9"].items()},
         "skyhook": r["skyhook"].tolist(), "passive0": r["passive0"].tolist(),

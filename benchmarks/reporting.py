@@ -1,7 +1,13 @@
-"""Writing benchmark results: atomic files, Markdown tables, CSV/JSON, and the run's provenance."""
+"""Writing benchmark results: output folders, atomic files, Markdown tables, CSV/JSON, provenance.
+
+Every benchmark command writes to the untracked ``runs/<name>/`` by default, so that running it
+never changes the repository; only ``--update-reference`` (with the default options) rewrites the
+committed reference results ``results/<name>/``.
+"""
 
 from __future__ import annotations
 
+import argparse
 import csv
 import io
 import json
@@ -14,7 +20,53 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["write_atomic", "write_csv", "write_json", "markdown_table", "provenance"]
+__all__ = ["write_atomic", "write_csv", "write_json", "markdown_table", "provenance",
+           "add_output_arguments", "output_folder", "display_path", "REPOSITORY", "RUNS"]
+
+#: The repository checkout these modules belong to (its ``results/`` holds the reference results).
+REPOSITORY = Path(__file__).resolve().parent.parent
+#: Default parent of every command's output folder, relative to the working directory (untracked).
+RUNS = Path("runs")
+
+
+def add_output_arguments(parser: argparse.ArgumentParser, name: str, reference: str | None = None) -> None:
+    """Add ``--out`` (default ``runs/<name>``) and ``--update-reference`` (rewrite the committed
+    ``reference``, by default ``results/<name>``) to ``parser``."""
+    reference = reference or f"results/{name}"
+    parser.add_argument("--out", type=Path, default=None,
+                        help=f"output folder (default {RUNS.as_posix()}/{name}/, untracked)")
+    parser.add_argument("--update-reference", action="store_true",
+                        help=f"write the committed reference {reference}/ instead (default options only)")
+
+
+def output_folder(parser: argparse.ArgumentParser, args: argparse.Namespace, name: str, *,
+                  reference: str | None = None, ignore: Iterable[str] = ()) -> Path:
+    """The output folder of a parsed command line: ``--out``, else ``runs/<name>``; with
+    ``--update-reference`` the repository's ``reference`` (default ``results/<name>``), refused
+    (SystemExit, one line) unless every option but those in ``ignore`` (argparse dests) is at its
+    default, so that the committed reference always comes from the reference configuration."""
+    if not args.update_reference:
+        return args.out if args.out is not None else RUNS / name
+    reference = reference or f"results/{name}"
+    defaults = vars(parser.parse_args([]))
+    skip = {"update_reference", *ignore}
+    changed = [key for key, value in vars(args).items() if key not in skip and value != defaults.get(key)]
+    if changed:
+        options = ", ".join("--" + key.replace("_", "-") for key in changed)
+        raise SystemExit(f"{parser.prog}: --update-reference rewrites the committed {reference}/, which "
+                         f"comes from the default options only; drop {options}")
+    if not (REPOSITORY / "pyproject.toml").is_file():
+        raise SystemExit(f"{parser.prog}: --update-reference needs a checkout of the repository "
+                         f"(no pyproject.toml in {REPOSITORY})")
+    return REPOSITORY / reference
+
+
+def display_path(path: Path) -> str:
+    """``path`` relative to the repository when inside it (no machine paths in committed files)."""
+    try:
+        return Path(path).resolve().relative_to(REPOSITORY).as_posix()
+    except ValueError:
+        return Path(path).as_posix()
 
 
 def write_atomic(path: Path, data: str | bytes) -> None:

@@ -30,7 +30,9 @@ from its own generator (the k-th resumed session restarts from ``seed + k * num_
 evaluation so that every evaluation scores the same roads. ``seed`` must be in
 [0, TRAINING_SEED_LIMIT // 4).
 
-Output folder (``--out``):
+Output folder (``--out``, default ``runs/agent/``, untracked). ``--update-reference`` (default
+options only) trains there too and, once the run has finished, copies the agent files and
+``TRAINING.md`` into the shipped reference agent ``agents/sac_default/``. The folder holds:
 
 * ``model.zip``, ``vecnormalize.pkl``, ``observation_names.json``: the agent, loadable by
   ``controllers.sb3_agent.SB3AgentPolicy(env, path=out)``; by default the best model of the
@@ -53,6 +55,12 @@ written, within 30 minutes. PPO runs about 10,000 (16 envs) to 45,000 (128 envs)
 
 from __future__ import annotations
 
+import sys
+
+if not __package__:  # run by path: the relative imports below need the package
+    print("run it as `python -m benchmarks.train_agent` or `mr-train-agent`", file=sys.stderr)
+    raise SystemExit(2)
+
 import argparse
 import contextlib
 import json
@@ -61,7 +69,6 @@ import os
 import shlex
 import shutil
 import signal
-import sys
 import time
 import warnings
 from collections.abc import Mapping, Sequence
@@ -72,6 +79,8 @@ from typing import Any
 import numpy as np
 
 from mr_suspension_env.evaluation import TRAINING_SEED_LIMIT
+
+from .reporting import RUNS, display_path, output_folder
 
 __all__ = ["main", "build_parser", "DEFAULT_CONFIG", "DEFAULT_TOTAL_STEPS", "evaluate_agent",
            "held_out_comparison", "make_train_env", "make_eval_env", "AGENT_FILES"]
@@ -85,6 +94,10 @@ DEFAULT_REWARD_WEIGHTS: dict[str, float] = {"comfort": 1.0, "road_holding": 1.0,
 #: Files of a trained agent in its folder.
 AGENT_FILES = {"model": "model.zip", "vecnormalize": "vecnormalize.pkl",
                "observation_names": "observation_names.json"}
+#: The shipped agent, rewritten only by ``--update-reference`` (relative to the repository).
+REFERENCE_AGENT = "agents/sac_default"
+#: Options that do not change the trained agent, allowed with ``--update-reference``.
+_REFERENCE_IGNORES = ("resume", "tensorboard", "progress_bar", "verbose", "max_minutes")
 #: Held-out comparison: ISO 8608 class C cases of the evaluation suite.
 HELD_OUT_CASES = ("iso-C-36", "iso-C-72", "iso-C-108")
 
@@ -141,7 +154,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--total-steps", type=int, default=None,
                    help=f"env steps in all (default {DEFAULT_TOTAL_STEPS:,}; with --resume, the saved run's)")
     p.add_argument("--seed", type=int, default=0, help=f"run seed in [0, {_SEED_MAX}) (default 0)")
-    p.add_argument("--out", type=Path, default=Path("results/agent"), help="output folder (default results/agent)")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default runs/agent/, untracked)")
+    p.add_argument("--update-reference", action="store_true",
+                   help=f"after a finished run, copy the agent into the committed {REFERENCE_AGENT}/ "
+                        "(default options only)")
     p.add_argument("--num-envs", type=int, default=16, help="training sub-envs (default 16)")
     p.add_argument("--eval-envs", type=int, default=None, help="held-out evaluation sub-envs (default num-envs)")
     p.add_argument("--eval-freq", type=int, default=100_000, help="env steps between evaluations (0: none)")
@@ -867,15 +883,35 @@ def _main_thread() -> bool:
     return threading.current_thread() is threading.main_thread()
 
 
+def update_reference(out: Path, reference: Path) -> int:
+    """Copy the agent files and ``TRAINING.md`` of the finished run in ``out`` into ``reference``
+    (the shipped agent); an unfinished run leaves it unchanged. Returns the exit status."""
+    status = json.loads((out / "training.json").read_text()).get("status")
+    if status != "finished":
+        print(f"mr-train-agent: the run is {status}; {display_path(reference)}/ is unchanged "
+              "(continue with --resume --update-reference)", file=sys.stderr)
+        return 1
+    for name in (*AGENT_FILES.values(), "TRAINING.md"):
+        _atomic_save(lambda p, s=out / name: shutil.copyfile(s, p), reference / name)
+    print(f"mr-train-agent: agent copied to {display_path(reference)}/", file=sys.stderr)
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Console entry point (``mr-train-agent``); returns the exit status (0 done, 130 interrupted)."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    target = output_folder(parser, args, "agent", reference=REFERENCE_AGENT, ignore=_REFERENCE_IGNORES)
+    args.out = RUNS / "agent" if args.update_reference else target
     if args.evaluate is not None:
         table, _ = held_out_comparison(args.evaluate, n_seeds=max(1, args.held_out_seeds))
         print(table)
         return 0
-    return _run(args, argv)
+    status = _run(args, argv)
+    if status == 0 and args.update_reference:
+        return update_reference(args.out, target)
+    return status
 
 
 if __name__ == "__main__":

@@ -15,16 +15,25 @@ The procedure (rerunnable, deterministic):
 The winners are the controllers' DEFAULT_* constants (copied by hand into the code, with this
 script's output as the record); the paper's gains stay available as PAPER_*.
 
-    python -m benchmarks.tune_controllers [--seeds 3] [--out results/tuning]
+Writes ``tuning.json`` and ``tuning.md`` to ``--out`` (default ``runs/tuning/``, untracked;
+``--update-reference`` writes the committed reference ``results/tuning/`` instead, with the
+default options only).
+
+    python -m benchmarks.tune_controllers [--seeds 3] [--out runs/tuning | --update-reference]
 """
 
 from __future__ import annotations
+
+import sys
+
+if not __package__:  # run by path: the relative imports below need the package
+    print("run it as `python -m benchmarks.tune_controllers`", file=sys.stderr)
+    raise SystemExit(2)
 
 import argparse
 import itertools
 import time
 from collections.abc import Callable, Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -33,7 +42,7 @@ from mr_suspension_env.evaluation import TRAINING_SEED_LIMIT, RoadCase, evaluate
 from mr_suspension_env.roads import ISO8608
 
 from .compare_policies import BENCHMARK_OBSERVATION
-from .reporting import markdown_table, provenance, write_atomic, write_json
+from .reporting import add_output_arguments, markdown_table, output_folder, provenance, write_atomic, write_json
 
 TUNING_SEED_BASE = 500_000
 TRAINING_ROADS: tuple[RoadCase, ...] = tuple(
@@ -112,17 +121,19 @@ def tune(names: Sequence[str], n_seeds: int) -> dict[str, Any]:
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.tune_controllers", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--controllers", nargs="+", default=list(GRIDS), choices=list(GRIDS))
     parser.add_argument("--seeds", type=int, default=3, help="realisations per training road")
-    parser.add_argument("--out", type=Path, default=Path("results/tuning"))
+    add_output_arguments(parser, "tuning")
     args = parser.parse_args(argv)
+    out = output_folder(parser, args, "tuning")
     start = time.perf_counter()
     result = tune(args.controllers, args.seeds)
     result["config"] = provenance({"controllers": args.controllers, "seeds": args.seeds,
                                    "roads": [case.name for case in TRAINING_ROADS],
                                    "seed_base": TUNING_SEED_BASE})
-    write_json(args.out / "tuning.json", result)
+    write_json(out / "tuning.json", result)
     rows = []
     for name, entry in result["controllers"].items():
         best = entry["best"]
@@ -130,7 +141,7 @@ def main(argv: Sequence[str] | None = None) -> None:
                      f"{best['a_w_ratio']:.3f}" if best else "-", f"{best['dlc_ratio']:.3f}" if best else "-"])
     text = ("# Tuned gains (training roads, DLC <= passive 0 A)\n\n"
             + markdown_table(["controller", "gains", "a_w / passive 0 A", "DLC / passive 0 A"], rows))
-    write_atomic(args.out / "tuning.md", text)
+    write_atomic(out / "tuning.md", text)
     print(text)
     print(f"{time.perf_counter() - start:.0f} s")
 

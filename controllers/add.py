@@ -13,7 +13,7 @@ __all__ = ["ADDController"]
 
 
 class ADDController(Controller):
-    """ADD (domain.md; Savaresi, Silani & Bittanti 2005), on-off:
+    """ADD (Savaresi, Silani & Bittanti 2005; docs/physics.md), on-off:
 
         I = I_max  if z_s'' v > 0,   else 0 A,      v = z_s' - z_u'.
 

@@ -18,7 +18,7 @@ GROUNDHOOK_MODES = ("continuous", "on_off")
 
 
 class GroundhookController(Controller):
-    """Groundhook (domain.md): a damper between the wheel and the ground, realised by the MR damper.
+    """Groundhook (Valasek et al. 1997; docs/physics.md): a damper between the wheel and the ground, realised by the MR damper.
 
     The force on the wheel from the MR damper is +F (eq. 2), so a ground damper -c_gnd z_u' on the
     wheel asks for F = -c_gnd z_u'. The damper can give it only where F and v have the same sign:

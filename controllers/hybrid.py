@@ -18,7 +18,7 @@ DEFAULT_HYBRID_ALPHA = 1.0
 
 
 class HybridController(Controller):
-    """Hybrid control (domain.md; Goncalves & Ahmadian 2003), realised by the MR damper:
+    """Hybrid control (Goncalves & Ahmadian 2003; docs/physics.md), realised by the MR damper:
 
         F = G [alpha s_sky + (1 - alpha) s_gnd],
         s_sky = z_s'   if z_s' v >= 0 else 0,       s_gnd = -z_u'  if -z_u' v >= 0 else 0,

@@ -117,7 +117,7 @@ def lqr_design(params: QuarterCarParams, damper: Damper,
 
 
 class ClippedLQRController(Controller):
-    """Clipped optimal control (domain.md): an LQR active force, clipped to the damper.
+    """Clipped optimal control (Poussot-Vassal et al. 2012; docs/physics.md): an LQR active force, clipped to the damper.
 
     Design (``lqr_design``, on the env's nominal params): state x = (z_s - z_u, z_s', z_u - z_r,
     z_u'), the passive plant linearised at rest with 0 A (linear damper c0 = dF/dv(0, 0 A)),

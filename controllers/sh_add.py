@@ -19,7 +19,7 @@ DEFAULT_SH_ADD_ALPHA = 0.6
 
 
 class SHADDController(Controller):
-    """Mixed SH-ADD (domain.md; Savaresi & Spelta 2007), on-off, v = z_s' - z_u':
+    """Mixed SH-ADD (Savaresi & Spelta 2007; docs/physics.md), on-off, v = z_s' - z_u':
 
         if z_s'^2 - alpha^2 z_s''^2 > 0 (slow motion, below ~1/alpha rad/s):
             skyhook:  I = I_max if z_s' v > 0 else 0 A

@@ -15,7 +15,7 @@ Invalid input (empty, NaN/inf, wrong dimensionality, non-positive ``dt`` or para
 mismatched lengths) raises ``ValueError`` naming the offending argument.
 
 References: ISO 2631-1:1997 Annex A (Wk, parameters as tabulated in ISO 8041) and Annex C
-(comfort reactions); see ``/work/shared/reference/domain.md`` of the project.
+(comfort reactions); the formulas and tables are collected in ``docs/physics.md``.
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """Independent reference formulas shared by the physics tests.
 
-Nothing here is taken from the package under test: the paper's Table 2 is typed again from
-/work/shared/paper/equations.md, the transfer functions and closed forms come from
-/work/shared/reference/domain.md, and the reference right-hand side is written out from eqs. (1)-(2).
+Nothing here is taken from the package under test: the paper's Table 2 is typed again from the
+paper, the transfer functions and closed forms are those of docs/physics.md (the passive linear
+quarter car), and the reference right-hand side is written out from eqs. (1)-(2).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from mr_suspension_env.simulation import Simulation
 
 TWO_PI = 2.0 * math.pi
 
-# Table 2 of the paper, typed from equations.md (k = 0..6).
+# Table 2 of the paper, typed again (k = 0..6).
 PAPER_A = (0.0, 989.1, 17.4, -316.3, 19.0, 98.1, 1.1)
 PAPER_B = (11.6, 1228.5, -56.0, -970.5, 52.2, 254.3, -16.9)
 
@@ -51,13 +51,13 @@ def paper_force(v, current, v_fit: float | None = 0.6) -> np.ndarray:
 # ----------------------------------------------------------------------------- linear quarter car
 
 def characteristic_polynomial(p: QuarterCarParams, c: float) -> np.ndarray:
-    """Coefficients (highest power first) of D(s) of domain.md for a linear damper c."""
+    """Coefficients (highest power first) of D(s) of docs/physics.md for a linear damper c."""
     ms, mu, ks, kt = p.sprung_mass, p.unsprung_mass, p.spring_stiffness, p.tire_stiffness
     return np.array([ms * mu, c * (ms + mu), ks * (ms + mu) + kt * ms, c * kt, ks * kt])
 
 
 def transfer_functions(p: QuarterCarParams, c: float, f) -> dict[str, np.ndarray]:
-    """Complex responses per unit road displacement at frequencies f [Hz] (domain.md):
+    """Complex responses per unit road displacement at frequencies f [Hz] (docs/physics.md):
     body_acc = s^2 Z_s/Z_r, deflection = (Z_s - Z_u)/Z_r, tire_force = k_t (Z_r - Z_u)/Z_r."""
     ms, ks, kt = p.sprung_mass, p.spring_stiffness, p.tire_stiffness
     s = 1j * TWO_PI * np.asarray(f, dtype=float)
@@ -68,7 +68,7 @@ def transfer_functions(p: QuarterCarParams, c: float, f) -> dict[str, np.ndarray
 
 
 def white_velocity_variances(p: QuarterCarParams, c: float, g0: float) -> dict[str, float]:
-    """Closed-form stationary variances for a white road velocity of one-sided PSD g0 (domain.md)."""
+    """Closed-form stationary variances for a white road velocity of one-sided PSD g0 (docs/physics.md)."""
     ms, mu, ks, kt = p.sprung_mass, p.unsprung_mass, p.spring_stiffness, p.tire_stiffness
     return {"body_acc": g0 * (c**2 * kt + ks**2 * (ms + mu)) / (4.0 * c * ms**2),
             "deflection": g0 * (ms + mu) / (4.0 * c)}

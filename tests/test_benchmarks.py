@@ -1,4 +1,5 @@
-"""The benchmark scripts: compare_policies --quick writes consistent files; helpers behave."""
+"""The benchmark scripts: compare_policies --quick writes consistent files; output folders
+(runs/ by default, results/ only with --update-reference); run-by-path guard; helpers behave."""
 
 from __future__ import annotations
 
@@ -12,7 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmarks import compare_policies, reporting
+from benchmarks import compare_policies, paper_figures, reporting, train_agent, tune_controllers
+
+ROOT = Path(__file__).resolve().parent.parent
+#: Scripts of benchmarks/ that use relative imports, so cannot run by path.
+PACKAGE_SCRIPTS = ("compare_policies", "paper_figures", "tune_controllers", "train_agent")
 
 
 @pytest.fixture(scope="module")
@@ -86,3 +91,84 @@ def test_console_entry_point_is_installed() -> None:
     result = subprocess.run([sys.executable, "-m", "benchmarks.compare_policies", "--help"],
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 0 and "--quick" in result.stdout
+
+
+def test_default_output_is_the_untracked_runs_folder(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    compare_policies.cli(["--policies", "passive-0A", "--roads", "bump-50mm", "--seeds", "1",
+                          "--duration", "2", "--no-progress"])
+    assert (tmp_path / "runs" / "compare" / "table.md").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["runs"]
+
+
+@pytest.mark.parametrize(("main", "argv", "dropped"), [
+    (compare_policies.cli, ["--quick"], "--quick"),
+    (compare_policies.cli, ["--seeds", "2", "--no-progress"], "--seeds"),
+    (compare_policies.cli, ["--roads", "iso-C-72", "--duration", "5"], "--roads, --duration"),
+    (compare_policies.cli, ["--out", "elsewhere"], "--out"),
+    (paper_figures.main, ["--out", "elsewhere"], "--out"),
+    (tune_controllers.main, ["--seeds", "1"], "--seeds"),
+    (tune_controllers.main, ["--controllers", "skyhook"], "--controllers"),
+    (train_agent.main, ["--seed", "3"], "--seed"),
+    (train_agent.main, ["--total-steps", "1000"], "--total-steps"),
+])
+def test_update_reference_refuses_non_default_options(main, argv, dropped, tmp_path: Path,
+                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as error:
+        main(["--update-reference", *argv])
+    message = str(error.value.code)
+    assert "--update-reference rewrites the committed" in message and message.endswith(f"drop {dropped}")
+    assert "\n" not in message
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_output_folder_resolution() -> None:
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="cmd")
+    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--quiet", action="store_true")
+    reporting.add_output_arguments(parser, "thing")
+    resolve = lambda *argv: reporting.output_folder(parser, parser.parse_args(argv), "thing", ignore=("quiet",))
+    assert resolve() == Path("runs/thing")
+    assert resolve("--out", "x", "--seeds", "2") == Path("x")
+    assert resolve("--update-reference", "--quiet") == ROOT / "results" / "thing"
+    assert resolve("--update-reference", "--seeds", "5") == ROOT / "results" / "thing"  # the default value
+    with pytest.raises(SystemExit, match="drop --seeds$"):
+        resolve("--update-reference", "--seeds", "2")
+    assert reporting.display_path(ROOT / "results" / "paper") == "results/paper"
+
+
+def test_train_agent_updates_the_reference_only_after_a_finished_run(tmp_path: Path) -> None:
+    out, reference = tmp_path / "run", tmp_path / "reference"
+    out.mkdir()
+    names = (*train_agent.AGENT_FILES.values(), "TRAINING.md")
+    for name in names:
+        (out / name).write_text(name)
+    (out / "training.json").write_text(json.dumps({"status": "stopped at the time limit"}))
+    assert train_agent.update_reference(out, reference) == 1
+    assert not reference.exists()
+    (out / "training.json").write_text(json.dumps({"status": "finished"}))
+    assert train_agent.update_reference(out, reference) == 0
+    assert sorted(p.name for p in reference.iterdir()) == sorted(names)
+    assert all((reference / name).read_text() == name for name in names)
+
+
+@pytest.mark.parametrize("script", PACKAGE_SCRIPTS)
+def test_running_a_script_by_path_says_how_to_run_it(script: str) -> None:
+    result = subprocess.run([sys.executable, f"benchmarks/{script}.py", "--help"], cwd=ROOT,
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2
+    assert result.stdout == "" and result.stderr.count("\n") == 1
+    assert f"python -m benchmarks.{script}" in result.stderr
+
+
+def test_every_module_with_relative_imports_has_the_guard() -> None:
+    import ast
+
+    for path in sorted((ROOT / "benchmarks").glob("*.py")):
+        tree = ast.parse(path.read_text())
+        relative = any(isinstance(node, ast.ImportFrom) and node.level > 0 for node in ast.walk(tree))
+        if relative:
+            assert path.stem in PACKAGE_SCRIPTS and "if not __package__:" in path.read_text(), path.name

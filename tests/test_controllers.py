@@ -91,7 +91,7 @@ def test_exports_and_constants() -> None:
     assert (C.PAPER_SENSITIVITY_MU1, C.PAPER_SENSITIVITY_MU2) == (0.5, 25.0)
     assert set(C.CONTROLLERS.values()) == set(ALL_LAWS)
     for cls in ALL_LAWS:
-        assert "eq" in cls.__doc__ or "domain.md" in cls.__doc__, cls
+        assert "eq" in cls.__doc__ or "docs/physics.md" in cls.__doc__, cls
 
 
 @pytest.mark.parametrize("cls", ALL_LAWS)

@@ -57,7 +57,7 @@ def test_non_dissipative_sliver_near_zero_velocity() -> None:
     for current in (0.0, 0.5, 1.0, 2.0, 3.0):
         assert MR.force(0.0, current) == pytest.approx(11.6 * current, rel=1e-15, abs=0)  # b_0 I
     # at 3 A the force stays positive (pushing along a negative v: power F v < 0) down to
-    # v = -0.0074 m/s (equations.md, two digits)
+    # v = -0.0074 m/s (docs/physics.md, two digits)
     root = brentq(lambda v: MR.force(v, 3.0), -0.05, -1e-6, xtol=1e-14)
     assert root == pytest.approx(-0.0074, abs=0.00005)
     v = np.linspace(root * 0.99, -1e-6, 50)

@@ -1,5 +1,5 @@
 """Tests of the dynamics core (eqs. 1-2, RK4 in ``Simulation``) against independent references:
-closed-form transfer functions and variances (domain.md), scipy's DOP853, hand-written
+closed-form transfer functions and variances (docs/physics.md), scipy's DOP853, hand-written
 equations of motion, and energy balance."""
 
 from __future__ import annotations
@@ -96,7 +96,7 @@ def test_invariant_point_is_independent_of_damping(c: float) -> None:
 
 ISO_ROAD = ISO8608("C", speed=20.0)
 ISO_C = 1500.0
-# ISO 8608 as in domain.md (typed, not read from the roads module): class C geometric mean,
+# ISO 8608:2016 as in docs/physics.md (typed, not read from the roads module): class C geometric mean,
 # n0 = 0.1 cycles/m, waviness 2, generated band 0.011-2.83 cycles/m, at 20 m/s.
 GD_C, N0, SPEED, N_MIN, N_MAX = 256e-6, 0.1, 20.0, 0.011, 2.83
 BAND = (N_MIN * SPEED, N_MAX * SPEED)  # 0.22-56.6 Hz
@@ -137,7 +137,7 @@ def white_g0(gd: float = GD_C, speed: float = SPEED) -> float:
 
 
 def test_closed_form_matches_domain_example() -> None:
-    # domain.md: m_s 300, m_u 40, k_s 20e3, c 1500, k_t 200e3, V 20 m/s, class C:
+    # docs/physics.md, worked example: m_s 300, m_u 40, k_s 20e3, c 1500, k_t 200e3, V 20 m/s, class C:
     # sigma(z_s'') = 1.48 m/s^2, sigma(z_s - z_u) = 10.7 mm, sigma(tire force)/static = 0.245
     p = QuarterCarParams(sprung_mass=300.0, unsprung_mass=40.0, spring_stiffness=20e3,
                          tire_stiffness=200e3)

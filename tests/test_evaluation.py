@@ -64,7 +64,7 @@ def test_first_harmonic_of_a_known_signal() -> None:
 
 
 def test_frequency_response_of_the_linear_quarter_car() -> None:
-    """Against the analytic |s^2 Z_s/Z_r| of domain.md: the same steady state to 1e-5."""
+    """Against the analytic |s^2 Z_s/Z_r| of docs/physics.md: the same steady state to 1e-5."""
     p = QuarterCarParams()
     c = 1200.0
     frequencies = np.array([0.7, 1.3, 3.0, 8.0, 11.0, 18.0])
