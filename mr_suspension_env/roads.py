@@ -4,8 +4,18 @@ A :class:`Road` is an immutable description; :meth:`Road.realise` draws one conc
 :class:`RoadRealisation`, a function of time giving the road height z_r(t) [m] under the tire and
 its exact time derivative z_r'(t) [m/s]. Deterministic roads (:class:`Sine`, :class:`Chirp`,
 :class:`Bump`, :class:`Step`, :class:`FromSamples`) are their own realisation. Random roads
-(:class:`ISO8608`) draw a :class:`HarmonicRoad` from a ``numpy.random.Generator`` passed in: this
-module never touches a global random state. SI units throughout; time t in [s].
+(:class:`ISO8608`, ISO 8608 "Mechanical vibration - Road surface profiles") are realised from a
+``numpy.random.Generator`` passed in (this module never touches a global random state) by one
+of two methods:
+
+* ``"filter"`` (default): white noise through a second-order shaping filter, discretised exactly
+  on a time grid (see :mod:`mr_suspension_env.road_filter`); a :class:`FilteredNoiseRoad`. The
+  same stream can be generated sample by sample inside a compiled kernel from
+  :meth:`ISO8608.filter_start` and :meth:`ISO8608.filter_coefficients`. Waviness 2 only.
+* ``"harmonic"``: a sum of cosines with random phases, periodic with the episode length; a
+  :class:`HarmonicRoad`. Any waviness.
+
+SI units throughout; time t in [s].
 """
 
 from __future__ import annotations
@@ -14,6 +24,7 @@ import abc
 import math
 import re
 from dataclasses import dataclass, field
+from functools import lru_cache
 from numbers import Integral
 from os import PathLike
 from typing import Callable, ClassVar
@@ -22,10 +33,14 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .params import check_nonnegative, check_positive, check_real
+from .road_filter import (
+    discretise, filter_psd, generate_filtered, shaping_filter, stationary_covariance,
+)
 
 __all__ = [
     "ISO8608_CLASS_GD", "ISO8608_N0", "RoadRealisation", "Road", "Sine", "Chirp", "Bump", "Step",
-    "ISO8608", "HarmonicRoad", "FromSamples", "make_road",
+    "ISO8608", "HarmonicRoad", "FilteredNoiseRoad", "FromSamples", "make_road",
+    "DEFAULT_SAMPLE_INTERVAL",
 ]
 
 TWO_PI = 2.0 * math.pi
@@ -54,6 +69,9 @@ ISO8608_CLASS_GD: dict[str, float] = {
     "A": 16e-6, "B": 64e-6, "C": 256e-6, "D": 1024e-6,
     "E": 4096e-6, "F": 16384e-6, "G": 65536e-6, "H": 262144e-6,
 }
+
+#: Default grid [s] of filtered-noise realisations: the env's default half physics step.
+DEFAULT_SAMPLE_INTERVAL = 0.0005
 
 _CHUNK_ELEMENTS = 2_000_000  # (times x harmonics) per temporary: 16 MB of float64 each
 
@@ -138,7 +156,8 @@ class Road(abc.ABC):
     is_random: ClassVar[bool]
 
     @abc.abstractmethod
-    def realise(self, rng: np.random.Generator | None, duration: float) -> RoadRealisation:
+    def realise(self, rng: np.random.Generator | None, duration: float,
+                sample_interval: float | None = None) -> RoadRealisation:
         """One concrete road for simulating t in [0, ``duration``] [s].
 
         Parameters
@@ -147,6 +166,9 @@ class Road(abc.ABC):
             Source of randomness; unused (may be None) for deterministic roads.
         duration : float
             Time span the caller will simulate [s]; finite and > 0, else ValueError.
+        sample_interval : float or None
+            Grid step [s] of realisations generated on a time grid (filtered noise); ignored by
+            roads that are functions of continuous time. None: the road's default.
         """
 
 
@@ -155,9 +177,10 @@ class _DeterministicRoad(Road, RoadRealisation):
 
     is_random: ClassVar[bool] = False
 
-    def realise(self, rng: np.random.Generator | None = None,
-                duration: float = 1.0) -> RoadRealisation:
-        """Return ``self`` (``rng`` unused); ``duration`` [s] is only validated."""
+    def realise(self, rng: np.random.Generator | None = None, duration: float = 1.0,
+                sample_interval: float | None = None) -> RoadRealisation:
+        """Return ``self`` (``rng`` and ``sample_interval`` unused); ``duration`` [s] is only
+        validated."""
         _check_duration(duration)
         return self
 
@@ -515,13 +538,128 @@ class HarmonicRoad(RoadRealisation):
         return np.resize(period_values[0], n), np.resize(period_values[1], n)
 
 
+_GRID_TOLERANCE = 1e-9  # relative; how close to the grid a time counts as on it
+
+
+@dataclass(frozen=True, init=False, eq=False, repr=False)
+class FilteredNoiseRoad(RoadRealisation):
+    """A road known on the grid t_j = j h, j = 0 .. n - 1, interpolated by cubic Hermite splines.
+
+    On [t_j, t_{j+1}] the height is the cubic matching the heights and velocities at both ends,
+    and the velocity is its exact derivative: the interpolant is C1, exact at the grid points,
+    and consistent (velocity = d height / dt) everywhere. :meth:`sample` on a sub-grid of the
+    grid returns the stored values themselves. Times outside [0, (n - 1) h] (beyond a rounding
+    slack of 1e-9 h) raise ValueError.
+
+    Parameters
+    ----------
+    heights : array_like
+        Heights z_j [m] at the grid points, 1-D, finite, at least 2.
+    velocities : array_like
+        Velocities z'_j [m/s] at the grid points, same length.
+    sample_interval : float
+        Grid step h [s], > 0.
+
+    The arrays are stored as read-only float64 copies; equality and hashing compare values.
+    """
+
+    heights: np.ndarray
+    velocities: np.ndarray
+    sample_interval: float
+
+    def __init__(self, heights: ArrayLike, velocities: ArrayLike, sample_interval: float) -> None:
+        z = _readonly_vector("heights", heights, 2)
+        v = _readonly_vector("velocities", velocities, 2)
+        if v.size != z.size:
+            raise ValueError(f"velocities must have the same length as heights ({z.size}), "
+                             f"got {v.size}")
+        object.__setattr__(self, "heights", z)
+        object.__setattr__(self, "velocities", v)
+        object.__setattr__(self, "sample_interval",
+                           check_positive("sample_interval", sample_interval))
+
+    def __repr__(self) -> str:
+        return (f"FilteredNoiseRoad(<{self.heights.size} samples>, "
+                f"sample_interval={self.sample_interval!r})")
+
+    def __eq__(self, other: object) -> bool:
+        if type(other) is not type(self):
+            return NotImplemented
+        return (self.sample_interval == other.sample_interval
+                and np.array_equal(self.heights, other.heights)
+                and np.array_equal(self.velocities, other.velocities))
+
+    def __hash__(self) -> int:
+        return hash((self.sample_interval, self.heights.tobytes(), self.velocities.tobytes()))
+
+    def __reduce__(self) -> tuple[type, tuple[object, ...]]:
+        # rebuild through __init__ so that unpickled arrays are read-only again
+        return type(self), (self.heights, self.velocities, self.sample_interval)
+
+    @property
+    def end_time(self) -> float:
+        """Last grid time (n - 1) h [s]; the realisation covers [0, end_time]."""
+        return (self.heights.size - 1) * self.sample_interval
+
+    def height(self, t: ArrayLike) -> np.ndarray:
+        return self._hermite(_times(t), derivative=False)
+
+    def velocity(self, t: ArrayLike) -> np.ndarray:
+        return self._hermite(_times(t), derivative=True)
+
+    def _hermite(self, t: np.ndarray, derivative: bool) -> np.ndarray:
+        """Cubic Hermite interpolant (or its derivative) at times ``t`` [s]."""
+        h, last = self.sample_interval, self.heights.size - 1
+        u = t / h  # time in grid steps
+        if not np.all((u >= -_GRID_TOLERANCE) & (u <= last + _GRID_TOLERANCE)):  # also NaN
+            raise ValueError(f"t outside the generated span [0, {self.end_time!r}] s of this "
+                             "realisation (realise it with a longer duration)")
+        j = np.clip(np.floor(u), 0, last - 1).astype(np.intp)
+        s = u - j
+        z0, z1 = self.heights[j], self.heights[j + 1]
+        hv0, hv1 = h * self.velocities[j], h * self.velocities[j + 1]
+        c2 = 3.0 * (z1 - z0) - 2.0 * hv0 - hv1  # z = z0 + s hv0 + s^2 c2 + s^3 c3
+        c3 = -2.0 * (z1 - z0) + hv0 + hv1
+        if derivative:
+            return self.velocities[j] + s * (2.0 * c2 + 3.0 * s * c3) / h
+        return z0 + s * (hv0 + s * (c2 + s * c3))
+
+    def sample(self, t0: float, dt: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Heights [m] and velocities [m/s] at ``t0 + dt * arange(n)`` [s]: the stored grid
+        values if ``t0`` and ``dt`` are whole multiples of the grid step (within 1e-9
+        relative), else interpolated."""
+        t = _sample_times(t0, dt, n)
+        first, step = float(t0) / self.sample_interval, float(dt) / self.sample_interval
+        start, stride = round(first), round(step)
+        on_grid = (stride >= 1 and abs(first - start) <= _GRID_TOLERANCE * max(1.0, abs(first))
+                   and abs(step - stride) <= _GRID_TOLERANCE * step)
+        if not on_grid or t.size == 0:
+            return self.height(t), self.velocity(t)
+        stop = start + stride * (t.size - 1)
+        if start < 0 or stop > self.heights.size - 1:
+            raise ValueError(f"t outside the generated span [0, {self.end_time!r}] s of this "
+                             "realisation (realise it with a longer duration)")
+        rows = slice(start, stop + 1, stride)
+        return self.heights[rows].copy(), self.velocities[rows].copy()
+
+
 @dataclass(frozen=True)
 class ISO8608(Road):
-    """ISO 8608 random road, realised by harmonic superposition.
+    """ISO 8608 random road (waviness-2 shaping filter by default, or harmonic superposition).
 
     Spatial one-sided displacement PSD Gd(n) = Gd(n0) (n / n0)^(-waviness) [m^3], n0 = 0.1
     cycles/m, with Gd(n0) the geometric mean of the class (see :data:`ISO8608_CLASS_GD`),
     band-limited to [n_min, n_max]. At speed V the temporal PSD is G(f) = Gd(f / V) / V.
+
+    The realisations of the two methods differ at the band edges:
+
+    * ``"filter"``: G(f) = b^2 / ((w^2 + a^2)(w^2 + c^2)), w = 2 pi f, a = 2 pi n_min V,
+      c = 2 pi n_max V (see :mod:`mr_suspension_env.road_filter`): the ISO slope inside the
+      band, rolling off smoothly (flat below n_min V, f^-4 above n_max V). Its variance
+      (:meth:`variance`) is b^2 / (4 a c (a + c)), (pi / 2) / (1 - (n_min / n_max)^2) times
+      (1.57 for the default band) the band integral of Gd, mostly from the power below n_min.
+      Only waviness 2.
+    * ``"harmonic"``: G(f) exactly inside the band, zero outside; any waviness.
 
     Parameters
     ----------
@@ -532,7 +670,9 @@ class ISO8608(Road):
     n_min, n_max : float
         Spatial frequency band [cycles/m], 0 < n_min < n_max.
     waviness : float
-        Exponent w of the PSD, > 0 (ISO 8608: 2).
+        Exponent w of the PSD, > 0 (ISO 8608: 2); must be 2 with method "filter".
+    method : str
+        "filter" (default) or "harmonic": how :meth:`realise` draws a road.
     """
 
     road_class: str = "C"
@@ -540,8 +680,10 @@ class ISO8608(Road):
     n_min: float = 0.011
     n_max: float = 2.83
     waviness: float = 2.0
+    method: str = "filter"
 
     is_random: ClassVar[bool] = True
+    _METHODS: ClassVar[tuple[str, ...]] = ("filter", "harmonic")
 
     def __post_init__(self) -> None:
         if not isinstance(self.road_class, str):
@@ -556,6 +698,13 @@ class ISO8608(Road):
         if self.n_min >= self.n_max:
             raise ValueError(f"n_min must be < n_max, got n_min={self.n_min!r}, "
                              f"n_max={self.n_max!r}")
+        if not isinstance(self.method, str):
+            raise TypeError(f"method must be a str, got {self.method!r}")
+        if self.method not in self._METHODS:
+            raise ValueError(f"method must be one of {self._METHODS}, got {self.method!r}")
+        if self.method == "filter" and self.waviness != 2.0:
+            raise ValueError(f"waviness {self.waviness!r} is not supported by method=\"filter\" "
+                             "(the shaping filter has waviness 2); use method=\"harmonic\"")
 
     @property
     def gd_n0(self) -> float:
@@ -566,6 +715,11 @@ class ISO8608(Road):
     def frequency_band(self) -> tuple[float, float]:
         """Temporal band (n_min V, n_max V) [Hz]."""
         return self.n_min * self.speed, self.n_max * self.speed
+
+    @property
+    def filter_constants(self) -> tuple[float, float, float]:
+        """Shaping-filter constants (a [1/s], b [m/s^1.5], c [1/s]) of this road."""
+        return shaping_filter(self.speed, self.gd_n0, self.n_min, self.n_max, ISO8608_N0)
 
     def displacement_psd(self, n: ArrayLike) -> np.ndarray:
         """ISO 8608 spatial one-sided PSD Gd(n) [m^3] at spatial frequencies ``n`` > 0 [cycles/m].
@@ -578,14 +732,26 @@ class ISO8608(Road):
         return self.gd_n0 * (n / ISO8608_N0) ** (-self.waviness)
 
     def temporal_psd(self, f: ArrayLike) -> np.ndarray:
-        """Temporal one-sided PSD G(f) = Gd(f / V) / V [m^2/Hz]; zero outside the band."""
+        """Temporal one-sided PSD [m^2/Hz] of the realisations at frequencies ``f`` >= 0 [Hz].
+
+        Harmonic: G(f) = Gd(f / V) / V inside the band, zero outside. Filter: the filter's
+        b^2 / ((w^2 + a^2)(w^2 + c^2)), w = 2 pi f.
+        """
+        if self.method == "filter":
+            return filter_psd(f, *self.filter_constants)
         n = np.asarray(f, dtype=np.float64) / self.speed
         inside = (n >= self.n_min) & (n <= self.n_max)
         safe_n = np.where(inside, n, 1.0)
         return np.where(inside, self.displacement_psd(safe_n) / self.speed, 0.0)
 
     def variance(self) -> float:
-        """Variance of the band-limited road, the integral of Gd over [n_min, n_max] [m^2]."""
+        """Variance of the realisations' height [m^2].
+
+        Harmonic: the integral of Gd over [n_min, n_max]. Filter: the stationary variance
+        b^2 / (4 a c (a + c)), the integral of the filter's PSD over all frequencies.
+        """
+        if self.method == "filter":
+            return float(stationary_covariance(*self.filter_constants)[0, 0])
         return float(self.band_power(np.array([self.n_min]), np.array([self.n_max]))[0])
 
     def band_power(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -595,26 +761,72 @@ class ISO8608(Road):
             return self.gd_n0 * n0 * np.log(hi / lo)
         return self.gd_n0 * n0**w * (hi ** (1.0 - w) - lo ** (1.0 - w)) / (1.0 - w)
 
-    def realise(self, rng: np.random.Generator | None, duration: float) -> HarmonicRoad:
-        """One realisation with period ``duration`` [s], by harmonic superposition.
+    def filter_coefficients(self, h: float) -> np.ndarray:
+        """Packed exact-step coefficients [PHI00, PHI01, PHI10, PHI11, L00, L10, L11] for the
+        grid step ``h`` [s] > 0 (see :mod:`mr_suspension_env.road_filter`); read-only, cached."""
+        self._require_filter("filter_coefficients")
+        return _filter_coefficients(self, check_positive("h", h))
 
-        Spatial frequencies n_i = i dn, dn = 1 / (V duration), for all integers i with
-        n_min <= n_i <= n_max; amplitudes A_i = sqrt(2 P_i), P_i the integral of Gd over the
-        harmonic's bin [n_i - dn/2, n_i + dn/2] (the first bin from n_min, the last to n_max);
-        phases uniform on [0, 2 pi) from ``rng``; temporal frequencies f_i = n_i V = i / duration.
-        The returned road is periodic with period ``duration``, and its mean-square height over
-        one period is exactly :meth:`variance`, the integral of Gd over the band.
+    def filter_start(self, rng: np.random.Generator) -> tuple[int, float, float]:
+        """Start of a fresh filtered-noise stream: (key, z0 [m], v0 [m/s]).
+
+        Draws, in this order, the stream key (uniform on all uint64, returned as a Python int;
+        pass it to compiled code as ``np.uint64(key)``) and eta ~ N(0, I_2), and returns
+        (z0, v0) = chol(P_inf) eta: a stationary start. The stream's grid point 0 is (z0, v0).
+        """
+        self._require_filter("filter_start")
+        _check_rng(rng)
+        key = int(rng.integers(0, _UINT64_MAX, dtype=np.uint64, endpoint=True))
+        eta0, eta1 = rng.standard_normal(2).tolist()
+        c00, c10, c11 = _start_factor(self)
+        return key, c00 * eta0, c10 * eta0 + c11 * eta1
+
+    def _require_filter(self, what: str) -> None:
+        if self.method != "filter":
+            raise ValueError(f'{what} needs method="filter"; this road has '
+                             f"method={self.method!r}")
+
+    def realise(self, rng: np.random.Generator | None, duration: float,
+                sample_interval: float | None = None) -> HarmonicRoad | FilteredNoiseRoad:
+        """One realisation covering t in [0, ``duration``] [s], by the road's method.
+
+        Filter: a :class:`FilteredNoiseRoad` on the grid h = ``sample_interval`` [s] (default
+        :data:`DEFAULT_SAMPLE_INTERVAL`), grid points 0 .. ceil(duration / h) + 1, started with
+        :meth:`filter_start` (the stream a kernel generates from the same ``rng``: grid point
+        j >= 1 is the filter step from j - 1 with noise index j - 1).
+
+        Harmonic (``sample_interval`` ignored): a :class:`HarmonicRoad` with period
+        ``duration``. Spatial frequencies n_i = i dn, dn = 1 / (V duration), for all integers i
+        with n_min <= n_i <= n_max; amplitudes A_i = sqrt(2 P_i), P_i the integral of Gd over
+        the harmonic's bin [n_i - dn/2, n_i + dn/2] (the first bin from n_min, the last to
+        n_max); phases uniform on [0, 2 pi) from ``rng``; temporal frequencies
+        f_i = n_i V = i / duration. Its mean-square height over one period is exactly
+        :meth:`variance`, the integral of Gd over the band.
 
         Raises
         ------
         TypeError
             If ``rng`` is not a ``numpy.random.Generator``.
         ValueError
-            If ``duration`` is not finite and > 0, or so short that no harmonic lies in the band.
+            If ``duration`` (or ``sample_interval``) is not finite and > 0, or, harmonic, so
+            short that no harmonic lies in the band.
         """
-        if not isinstance(rng, np.random.Generator):
-            raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
-        period = _check_duration(duration)
+        _check_rng(rng)
+        duration = _check_duration(duration)
+        if self.method == "harmonic":
+            return self._realise_harmonic(rng, duration)
+        h = (DEFAULT_SAMPLE_INTERVAL if sample_interval is None
+             else check_positive("sample_interval", sample_interval))
+        coefficients = self.filter_coefficients(h)
+        key, height0, velocity0 = self.filter_start(rng)
+        n = math.ceil(duration / h) + 2
+        values = np.empty((2, n))
+        generate_filtered(coefficients, np.uint64(key), height0, velocity0, n, values)
+        return FilteredNoiseRoad(values[0], values[1], h)
+
+    def _realise_harmonic(self, rng: np.random.Generator, period: float) -> HarmonicRoad:
+        """One harmonic-superposition realisation with period ``period`` [s] (see
+        :meth:`realise`)."""
         dn = 1.0 / (self.speed * period)
         index = np.arange(max(1, math.floor(self.n_min / dn)), math.ceil(self.n_max / dn) + 1)
         n = index * dn
@@ -633,6 +845,29 @@ class ISO8608(Road):
         amplitudes = np.sqrt(2.0 * self.band_power(edges[:-1], edges[1:]))
         phases = rng.uniform(0.0, TWO_PI, size=index.size)
         return HarmonicRoad(amplitudes, index / period, phases, period=period)
+
+
+_UINT64_MAX = np.iinfo(np.uint64).max
+
+
+def _check_rng(rng: object) -> None:
+    if not isinstance(rng, np.random.Generator):
+        raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+
+
+@lru_cache(maxsize=256)
+def _filter_coefficients(road: ISO8608, h: float) -> np.ndarray:
+    """Read-only packed coefficients of ``road`` at step ``h`` [s] (cached per road and h)."""
+    coefficients = discretise(*road.filter_constants, h)
+    coefficients.setflags(write=False)
+    return coefficients
+
+
+@lru_cache(maxsize=256)
+def _start_factor(road: ISO8608) -> tuple[float, float, float]:
+    """Lower Cholesky factor (c00, c10, c11) of ``road``'s P_inf (cached per road)."""
+    chol = np.linalg.cholesky(stationary_covariance(*road.filter_constants))
+    return float(chol[0, 0]), float(chol[1, 0]), float(chol[1, 1])
 
 
 # ----------------------------------------------------------------------------- measured profiles

@@ -85,7 +85,7 @@ def test_step_closed_form() -> None:
 # ----------------------------------------------------------------------------- velocity = dz/dt
 
 def _harmonic_case() -> tuple[RoadRealisation, np.ndarray, float, float]:
-    road = ISO8608("C", 20.0).realise(rng(3), 10.0)
+    road = ISO8608("C", 20.0, method="harmonic").realise(rng(3), 10.0)
     assert isinstance(road, HarmonicRoad) and road.period == 10.0
     omega = TWO_PI * road.frequencies
     m3 = float(np.sum(road.amplitudes * omega**3))  # |z'''| <= sum A w^3
@@ -150,7 +150,7 @@ def test_velocity_is_derivative_of_height(name: str) -> None:
 
 def test_class_table_and_psd_values() -> None:
     assert ISO8608_CLASS_GD == {c: 16e-6 * 4**k for k, c in enumerate("ABCDEFGH")}
-    road = ISO8608("c", speed=20.0)
+    road = ISO8608("c", speed=20.0, method="harmonic")
     assert road.road_class == "C" and road.gd_n0 == 256e-6
     assert road.displacement_psd(0.1) == pytest.approx(256e-6, rel=1e-14)
     assert road.displacement_psd(0.2) == pytest.approx(64e-6, rel=1e-14)  # (n/n0)^-2
@@ -164,7 +164,7 @@ def test_class_table_and_psd_values() -> None:
                          [("A", 10.0, 11), ("C", 10.0, 12), ("E", 10.0, 13),
                           ("A", 30.0, 14), ("C", 30.0, 15), ("E", 30.0, 16)])
 def test_welch_psd_matches_iso_in_octave_bands(road_class: str, speed: float, seed: int) -> None:
-    road = ISO8608(road_class, speed)
+    road = ISO8608(road_class, speed, method="harmonic")
     fs, duration = 256.0, 2000.0  # fs > 2 n_max V for V <= 30 m/s; M = 512000 exactly
     z, _ = road.realise(rng(seed), duration).sample(0.0, 1.0 / fs, int(duration * fs))
     f, psd = welch(z, fs=fs, nperseg=4096)  # one-sided, Hann, 50 % overlap, 0.0625 Hz bins
@@ -190,7 +190,7 @@ def test_welch_psd_matches_iso_in_octave_bands(road_class: str, speed: float, se
 
 
 def test_realisation_variance_matches_band_integral() -> None:
-    road = ISO8608("C", 20.0)
+    road = ISO8608("C", 20.0, method="harmonic")
     duration, dt = 2000.0, 1.0 / 128.0  # one full period, fs = 128 Hz > 2 * 56.6 Hz
     real = road.realise(rng(5), duration)
     z, _ = real.sample(0.0, dt, round(duration / dt))
@@ -208,20 +208,20 @@ def test_realisation_variance_matches_band_integral() -> None:
 def test_short_slow_episode_keeps_the_band_power() -> None:
     """10 s at 36 km/h: dn = 0.01 cycles/m, the first harmonic at 0.02 > n_min = 0.011; the band
     below it still counts (lumped into the first harmonic), so the variance is the band's."""
-    road = ISO8608("C", 10.0)
+    road = ISO8608("C", 10.0, method="harmonic")
     real = road.realise(rng(0), 10.0)
     assert real.rms**2 == pytest.approx(road.variance(), rel=1e-12)
 
 
 @pytest.mark.parametrize("waviness", [1.0, 2.5])
 def test_variance_other_waviness(waviness: float) -> None:
-    road = ISO8608("B", 15.0, n_min=0.02, n_max=1.5, waviness=waviness)
+    road = ISO8608("B", 15.0, n_min=0.02, n_max=1.5, waviness=waviness, method="harmonic")
     numeric, _ = quad(lambda n: float(road.displacement_psd(n)), 0.02, 1.5, limit=200)
     assert road.variance() == pytest.approx(numeric, rel=1e-9)  # quad converges to ~1e-12
 
 
 def test_same_seed_same_road_different_seed_different_road() -> None:
-    road = ISO8608("D", 25.0)
+    road = ISO8608("D", 25.0, method="harmonic")
     a, b, c = (road.realise(rng(s), 20.0) for s in (7, 7, 8))
     assert a == b and hash(a) == hash(b)
     assert a != c
@@ -232,7 +232,7 @@ def test_same_seed_same_road_different_seed_different_road() -> None:
 
 
 def test_realisation_is_periodic() -> None:
-    real = ISO8608("C", 20.0).realise(rng(9), 10.0)
+    real = ISO8608("C", 20.0, method="harmonic").realise(rng(9), 10.0)
     t = rng(10).uniform(0.0, 10.0, 300)
     # the direct sum reduces t modulo the period exactly, so the two sides agree to rounding of
     # t + 10 (1 ulp of 20 s = 3.6e-15 s, times max |z'| ~ 1 m/s)
@@ -243,7 +243,7 @@ def test_realisation_is_periodic() -> None:
 
 
 def test_fft_fast_path_equals_direct_summation() -> None:
-    real = ISO8608("C", 20.0).realise(rng(2), 10.0)
+    real = ISO8608("C", 20.0, method="harmonic").realise(rng(2), 10.0)
     t0, dt, n = 0.3, 0.0005, 30001  # M = 20000, n > M exercises the periodic wrap
     z, v = real.sample(t0, dt, n)
     t = t0 + dt * np.arange(n)
@@ -270,7 +270,7 @@ def test_fft_fast_path_dc_nyquist_and_aliased_bins(m: int) -> None:
 
 
 def test_fast_path_is_used_and_fast(monkeypatch: pytest.MonkeyPatch) -> None:
-    real = ISO8608("C", 20.0).realise(rng(0), 10.0)
+    real = ISO8608("C", 20.0, method="harmonic").realise(rng(0), 10.0)
     direct = HarmonicRoad._direct
 
     def forbidden(*args: object, **kwargs: object) -> np.ndarray:
@@ -285,7 +285,7 @@ def test_fast_path_is_used_and_fast(monkeypatch: pytest.MonkeyPatch) -> None:
     best = math.inf
     for _ in range(5):
         start = time.perf_counter()
-        ISO8608("C", 20.0).realise(rng(1), 10.0).sample(0.0, 0.0005, 20001)
+        ISO8608("C", 20.0, method="harmonic").realise(rng(1), 10.0).sample(0.0, 0.0005, 20001)
         best = min(best, time.perf_counter() - start)
     # target < 5 ms (about 1 ms measured); 50 ms leaves room for a loaded CI machine while
     # direct summation (11 million cosines, > 100 ms) would fail
@@ -293,7 +293,7 @@ def test_fast_path_is_used_and_fast(monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 def test_too_short_duration_raises() -> None:
-    road = ISO8608("C", 20.0, n_min=0.011, n_max=0.012)
+    road = ISO8608("C", 20.0, n_min=0.011, n_max=0.012, method="harmonic")
     with pytest.raises(ValueError, match="duration .* too short"):
         road.realise(rng(), 1.0)  # dn = 0.05 cycles/m: no harmonic in [0.011, 0.012]
 
@@ -361,7 +361,7 @@ def test_deterministic_roads_realise_to_themselves() -> None:
 
 @pytest.mark.parametrize("road", [Sine(0.01, 1.0), Chirp(0.01), Bump(), Step(rise_time=0.1),
                                   FromSamples([0, 1], [0, 1], 1.0),
-                                  ISO8608().realise(np.random.default_rng(0), 5.0)],
+                                  ISO8608(method="harmonic").realise(rng(0), 5.0)],
                          ids=lambda r: type(r).__name__)
 def test_shapes_and_sample(road: RoadRealisation) -> None:
     t = np.linspace(0.0, 2.0, 12).reshape(3, 4)
@@ -464,7 +464,7 @@ def test_frozen() -> None:
 
 @pytest.mark.parametrize("road", [Bump(-0.02), Step(0.01, 2.0, 0.1), Chirp(0.01, method="linear"),
                                   FromSamples([0, 1], [0, 1], 1.0),
-                                  ISO8608("e").realise(np.random.default_rng(0), 5.0)],
+                                  ISO8608("e", method="harmonic").realise(rng(0), 5.0)],
                          ids=lambda r: type(r).__name__)
 def test_pickle_round_trip(road: RoadRealisation) -> None:
     import pickle
