@@ -36,10 +36,8 @@ episode's end ignores the action and returns the new episode's first observation
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from numbers import Real
 from typing import Any, ClassVar
 
 import numpy as np
@@ -47,6 +45,7 @@ from numpy.typing import NDArray
 
 from mr_suspension_env.damper import Damper
 from mr_suspension_env.params import QuarterCarParams
+from mr_suspension_env.validation import check_nonnegative, check_positive, check_real
 
 __all__ = ["Controller", "EnvDescription", "describe_env", "check_gain", "check_choice",
            "check_observations"]
@@ -125,19 +124,13 @@ def check_gain(name: str, value: object, *, positive: bool = False, nonnegative:
                maximum: float | None = None) -> float:
     """``value`` as a float if it is a finite real number (>= 0 unless ``nonnegative=False``,
     > 0 with ``positive=True``, <= ``maximum`` if given); else raise naming ``name``:
-    ``TypeError`` for a non-number (bool included), ``ValueError`` for a bad value."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, Real):
-        raise TypeError(f"{name} must be a real number, got {value!r} ({type(value).__name__})")
-    result = float(value)
-    if not math.isfinite(result):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    if positive and result <= 0.0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
-    if nonnegative and result < 0.0:
-        raise ValueError(f"{name} must be >= 0, got {value!r}")
-    if maximum is not None and result > maximum:
-        raise ValueError(f"{name} must be <= {maximum!r}, got {value!r}")
-    return result
+    ``TypeError`` for a non-number (bool included), ``ValueError`` for a bad value (the
+    convention of ``mr_suspension_env.validation``, which does the checking)."""
+    if positive:
+        return check_positive(name, value, high=maximum)
+    if nonnegative:
+        return check_nonnegative(name, value, high=maximum)
+    return check_real(name, value, high=maximum)
 
 
 def check_observations(observation: Any, names: Sequence[str]) -> tuple[NDArray[np.float64], bool]:

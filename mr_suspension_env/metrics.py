@@ -11,11 +11,13 @@ function works along the last axis. Reductions return a Python ``float`` (``int`
 1-D input and an array of shape ``(n_runs,)`` for 2-D input. Only :func:`comfort_reaction` (a
 scalar) is narrower; :func:`episode_metrics` returns arrays (and a list of labels) for 2-D input.
 
-Invalid input (empty, NaN/inf, wrong dimensionality, non-positive ``dt`` or parameters,
-mismatched lengths) raises ``ValueError`` naming the offending argument.
+Invalid input raises naming the offending argument (the convention of ``validation``):
+``TypeError`` for the wrong kind of object (a non-number or a sequence where a number is
+expected, a complex or non-numeric array), ``ValueError`` for a bad value (empty, NaN/inf, wrong
+dimensionality, non-positive ``dt`` or parameters, mismatched lengths).
 
 References: ISO 2631-1:1997 Annex A (Wk, parameters as tabulated in ISO 8041) and Annex C
-(comfort reactions); the formulas and tables are collected in ``docs/physics.md``.
+(comfort reactions); see ``/work/shared/reference/domain.md`` of the project.
 """
 
 from __future__ import annotations
@@ -26,6 +28,8 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike
 from scipy import signal
+
+from .validation import check_array, check_positive, check_real
 
 __all__ = [
     "WK_TABLE_FREQUENCIES",
@@ -108,7 +112,7 @@ def wk_response(f: ArrayLike) -> np.ndarray:
         shape as ``f``. ``wk_response(0) == 0``; the magnitude peaks at about 1.054 near 6.2 Hz
         and matches :data:`WK_TABLE_MAGNITUDES` within about 1.5 %.
     """
-    freq = _as_float_array(f, "f")
+    freq = check_array("f", f)
     s = 2j * np.pi * freq
     response = np.ones_like(s)
     for b, a in _wk_sections(*_wk_angular_corners()):
@@ -143,7 +147,7 @@ def wk_bilinear_sos(dt: float) -> np.ndarray:
         Second-order sections, shape (4, 6), for ``scipy.signal.sosfilt``; input and output
         are accelerations [m/s^2].
     """
-    fs = 1.0 / _positive(dt, "dt")
+    fs = 1.0 / check_positive("dt", dt)
     if 2.0 * _F2 >= fs:
         raise ValueError(f"dt must be < {1.0 / (2.0 * _F2)} s (sample rate > {2.0 * _F2} Hz) "
                          f"for the bilinear Wk filter, got dt={dt!r}; use method='fft'")
@@ -180,7 +184,7 @@ def wk_weight(acc: ArrayLike, dt: float, method: Literal["fft", "bilinear"] = "f
         removed (exactly with "fft", asymptotically with "bilinear").
     """
     x = _signal(acc, "acc")
-    dt = _positive(dt, "dt")
+    dt = check_positive("dt", dt)
     if method == "fft":
         n = x.shape[-1]
         spectrum = np.fft.rfft(x, axis=-1) * wk_response(np.fft.rfftfreq(n, dt))
@@ -224,7 +228,7 @@ def vdv(acc_w: ArrayLike, dt: float) -> float | np.ndarray:
         Sample interval [s], > 0.
     """
     a = _signal(acc_w, "acc_w")
-    dt = _positive(dt, "dt")
+    dt = check_positive("dt", dt)
     return _reduced(np.sum(a**4, axis=-1) * dt) ** 0.25
 
 
@@ -269,7 +273,7 @@ def comfort_reaction(a_w: float) -> str:
     str
         One of the labels of :data:`COMFORT_CLASSES`, e.g. ``"fairly uncomfortable"``.
     """
-    value = _finite_scalar(a_w, "a_w")
+    value = check_real("a_w", a_w)
     if value < 0.0:
         raise ValueError(f"a_w must be >= 0, got {a_w!r}")
     return [label for edge, label in COMFORT_CLASSES if value >= edge][-1]
@@ -290,7 +294,7 @@ def dynamic_load_coefficient(tire_force: ArrayLike, static_load: float) -> float
         Static tire load (m_s + m_u) g [N], > 0.
     """
     force = _signal(tire_force, "tire_force")
-    load = _positive(static_load, "static_load")
+    load = check_positive("static_load", static_load)
     return _reduced(np.std(force, axis=-1) / load)
 
 
@@ -305,7 +309,7 @@ def lift_off_fraction(tire_force: ArrayLike, static_load: float) -> float | np.n
         Static tire load [N], > 0.
     """
     force = _signal(tire_force, "tire_force")
-    load = _positive(static_load, "static_load")
+    load = check_positive("static_load", static_load)
     return _reduced(np.mean(load + force <= 0.0, axis=-1))
 
 
@@ -327,7 +331,7 @@ def stroke_hits(deflection: ArrayLike, stroke: float) -> int | np.ndarray:
         Count [-]; an int array of shape (n_runs,) for 2-D input.
     """
     d = _signal(deflection, "deflection")
-    limit = _positive(stroke, "stroke")
+    limit = check_positive("stroke", stroke)
     outside = np.abs(d) >= limit
     entries = np.count_nonzero(outside[..., 1:] & ~outside[..., :-1], axis=-1)
     hits = entries + outside[..., 0]
@@ -355,7 +359,7 @@ def coil_power(current: ArrayLike, resistance: float) -> float | np.ndarray:
         Coil resistance [ohm], > 0 (no default: it is a property of the damper).
     """
     i = _signal(current, "current")
-    r = _positive(resistance, "resistance")
+    r = check_positive("resistance", resistance)
     return _reduced(np.mean(i**2, axis=-1) * r)
 
 
@@ -370,7 +374,7 @@ def current_rate(current: ArrayLike, dt: float) -> float | np.ndarray:
         Sample interval [s], > 0.
     """
     i = _signal(current, "current", min_samples=2)
-    dt = _positive(dt, "dt")
+    dt = check_positive("dt", dt)
     return _reduced(np.mean(np.abs(np.diff(i, axis=-1)), axis=-1) / dt)
 
 
@@ -391,8 +395,8 @@ def switching_rate(current: ArrayLike, dt: float, threshold: float) -> float | n
         Current level [A], finite.
     """
     i = _signal(current, "current")
-    dt = _positive(dt, "dt")
-    level = _finite_scalar(threshold, "threshold")
+    dt = check_positive("dt", dt)
+    level = check_real("threshold", threshold)
     above = i >= level
     crossings = np.count_nonzero(above[..., 1:] != above[..., :-1], axis=-1)
     return _reduced(crossings / (i.shape[-1] * dt))
@@ -485,11 +489,11 @@ def episode_metrics(*, body_acc: ArrayLike, deflection: ArrayLike, tire_force: A
             raise ValueError(f"{name} has shape {arr.shape} but body_acc has {shape}")
     n = shape[-1]
     acc, defl, force, cur = arrays.values()
-    dt = _positive(dt, "dt")
-    static_load = _positive(static_load, "static_load")
-    stroke = _positive(stroke, "stroke")
-    coil_resistance = _positive(coil_resistance, "coil_resistance")
-    switch_threshold = _finite_scalar(switch_threshold, "switch_threshold")
+    dt = check_positive("dt", dt)
+    static_load = check_positive("static_load", static_load)
+    stroke = check_positive("stroke", stroke)
+    coil_resistance = check_positive("coil_resistance", coil_resistance)
+    switch_threshold = check_real("switch_threshold", switch_threshold)
     acc_w = wk_weight(acc, dt)
     a_w = rms(acc_w)
     return {
@@ -517,23 +521,9 @@ def episode_metrics(*, body_acc: ArrayLike, deflection: ArrayLike, tire_force: A
 # Input validation
 # --------------------------------------------------------------------------------------------
 
-def _as_float_array(x: ArrayLike, name: str) -> np.ndarray:
-    """``x`` as a finite real float array of any shape, else ValueError naming ``name``."""
-    try:
-        arr = np.asarray(x)
-    except ValueError as exc:  # ragged nested sequences
-        raise ValueError(f"{name} must be a rectangular numeric array: {exc}") from exc
-    if arr.dtype.kind not in "iuf":
-        raise ValueError(f"{name} must be real numeric, got dtype {arr.dtype}")
-    arr = arr.astype(float)
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must not contain NaN or inf")
-    return arr
-
-
 def _signal(x: ArrayLike, name: str, *, min_samples: int = 1) -> np.ndarray:
     """Validated signal of shape (n_samples,) or (n_runs, n_samples), n_samples >= min_samples."""
-    arr = _as_float_array(x, name)
+    arr = check_array(name, x)
     if arr.ndim not in (1, 2):
         raise ValueError(f"{name} must be 1-D (n_samples,) or 2-D (n_runs, n_samples), "
                          f"got shape {arr.shape}")
@@ -541,27 +531,6 @@ def _signal(x: ArrayLike, name: str, *, min_samples: int = 1) -> np.ndarray:
         raise ValueError(f"{name} needs at least {min_samples} sample(s) per run, "
                          f"got shape {arr.shape}")
     return arr
-
-
-def _finite_scalar(value: float, name: str) -> float:
-    """``value`` as a finite Python float, else ValueError naming ``name``."""
-    if isinstance(value, (bool, np.bool_)) or np.ndim(value) != 0:
-        raise ValueError(f"{name} must be a real number, got {value!r}")
-    try:
-        result = float(value)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a real number, got {value!r}") from exc
-    if not math.isfinite(result):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return result
-
-
-def _positive(value: float, name: str) -> float:
-    """``value`` as a finite Python float > 0, else ValueError naming ``name``."""
-    result = _finite_scalar(value, name)
-    if result <= 0.0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
-    return result
 
 
 def _reduced(values: np.ndarray) -> float | np.ndarray:

@@ -8,35 +8,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
-from numbers import Real
+
+# The checks live in ``validation``; re-exported here, where they were first defined.
+from .validation import check_bool, check_nonnegative, check_positive, check_real
 
 __all__ = ["QuarterCarParams", "check_positive", "check_nonnegative", "check_real"]
-
-
-def check_real(name: str, value: object) -> float:
-    """Return ``value`` as a float if it is a finite real number, else raise naming ``name``."""
-    if isinstance(value, bool) or not isinstance(value, Real):
-        raise TypeError(f"{name} must be a real number, got {value!r} ({type(value).__name__})")
-    result = float(value)
-    if not math.isfinite(result):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return result
-
-
-def check_positive(name: str, value: object) -> float:
-    """Return ``value`` as a float if it is finite and > 0, else raise naming ``name``."""
-    result = check_real(name, value)
-    if result <= 0.0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
-    return result
-
-
-def check_nonnegative(name: str, value: object) -> float:
-    """Return ``value`` as a float if it is finite and >= 0, else raise naming ``name``."""
-    result = check_real(name, value)
-    if result < 0.0:
-        raise ValueError(f"{name} must be >= 0, got {value!r}")
-    return result
 
 
 @dataclass(frozen=True)
@@ -87,8 +63,7 @@ class QuarterCarParams:
             object.__setattr__(self, name, check_positive(name, getattr(self, name)))
         object.__setattr__(self, "tire_damping", check_nonnegative("tire_damping", self.tire_damping))
         for name in ("bump_stops", "tire_lift_off"):
-            if not isinstance(getattr(self, name), bool):
-                raise TypeError(f"{name} must be a bool, got {getattr(self, name)!r}")
+            check_bool(name, getattr(self, name))
 
     @property
     def static_load(self) -> float:

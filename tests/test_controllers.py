@@ -9,6 +9,7 @@ is evaluated from Table 2 typed again below, and plant equations are written out
 from __future__ import annotations
 
 import math
+import re
 
 import gymnasium as gym
 import numpy as np
@@ -157,6 +158,21 @@ def test_gains_are_keyword_only(env) -> None:
 def test_invalid_gains_raise_value_error_naming_the_gain(cls, name, bad, env) -> None:
     with pytest.raises(ValueError, match=name):
         cls(env, **{name: bad})
+
+
+def test_check_gain_follows_the_package_convention() -> None:
+    # mr_suspension_env.validation: TypeError for the wrong kind, ValueError for a bad value
+    assert C.check_gain("g", np.float32(2.0)) == 2.0 and C.check_gain("g", np.array(2)) == 2.0
+    assert C.check_gain("g", -1.5, nonnegative=False) == -1.5
+    assert C.check_gain("g", 3.0, maximum=3.0) == 3.0
+    for bad in ("1.0", [1.0], None, True, np.bool_(False), 1j):
+        with pytest.raises(TypeError, match=r"\bg must be a real number"):
+            C.check_gain("g", bad)
+    for bad, kwargs, requirement in [(math.nan, {}, "finite"), (-1.0, {}, ">= 0"),
+                                     (0.0, {"positive": True}, "> 0"),
+                                     (3.5, {"maximum": 3.0}, "<= 3.0")]:
+        with pytest.raises(ValueError, match=rf"\bg must be {re.escape(requirement)}"):
+            C.check_gain("g", bad, **kwargs)
 
 
 def test_invalid_choices_and_types(env) -> None:

@@ -9,11 +9,11 @@ import pytest
 
 from mr_suspension_env import metrics as m
 
-# ISO 2631-1 Table 3, |Wk| at the third-octave centres 0.5 ... 80 Hz (as listed in docs/physics.md).
+# ISO 2631-1 Table 3, |Wk| at the third-octave centres 0.5 ... 80 Hz (typed from domain.md).
 ISO_WK = [0.418, 0.459, 0.477, 0.482, 0.484, 0.494, 0.531, 0.631, 0.804, 0.967, 1.039, 1.054,
           1.036, 0.988, 0.902, 0.768, 0.636, 0.513, 0.405, 0.314, 0.246, 0.186, 0.132]
 
-# The analog Wk matches the 3-digit table within ~1.5 % (docs/physics.md; the worst case is 80 Hz);
+# The analog Wk matches the 3-digit table within ~1.5 % (domain.md; the worst case is 80 Hz);
 # 2 % leaves room for that plus the table's rounding (0.0005 / 0.132 = 0.4 % at worst).
 TABLE_RTOL = 0.02
 
@@ -260,13 +260,11 @@ x10 = np.ones(10)
     (lambda: m.rms([1.0, np.inf]), "x"),
     (lambda: m.rms(np.ones((2, 2, 2))), "x"),
     (lambda: m.rms(5.0), "x"),
-    (lambda: m.rms([1.0 + 1.0j]), "x"),
     (lambda: m.rms([[1.0, 2.0], [3.0]]), "x"),
     (lambda: m.wk_response([np.nan]), "f"),
     (lambda: m.wk_weight(x10, 0.0), "dt"),
     (lambda: m.wk_weight(x10, -1e-3), "dt"),
     (lambda: m.wk_weight(x10, np.nan), "dt"),
-    (lambda: m.wk_weight(x10, [1e-3, 1e-3]), "dt"),
     (lambda: m.wk_weight(x10, 1e-3, method="iir"), "method"),
     (lambda: m.wk_weight([np.nan], 1e-3), "acc"),
     (lambda: m.vdv([np.inf], 1e-3), "acc_w"),
@@ -283,11 +281,34 @@ x10 = np.ones(10)
     (lambda: m.switching_rate(x10, -1.0, 1.5), "dt"),
     (lambda: m.comfort_reaction(-0.1), "a_w"),
     (lambda: m.comfort_reaction(np.nan), "a_w"),
-    (lambda: m.comfort_reaction(np.array([0.1, 0.2])), "a_w"),
 ])
 def test_bad_input_raises_value_error_naming_argument(call, name: str) -> None:
     with pytest.raises(ValueError, match=rf"\b{name}\b"):
         call()
+
+
+@pytest.mark.parametrize(("call", "name"), [
+    (lambda: m.rms([1.0 + 1.0j]), "x"),
+    (lambda: m.rms(["1.0", "2.0"]), "x"),
+    (lambda: m.rms([True, False]), "x"),
+    (lambda: m.wk_response(None), "f"),
+    (lambda: m.wk_weight(x10, [1e-3, 1e-3]), "dt"),
+    (lambda: m.wk_weight(x10, "1e-3"), "dt"),
+    (lambda: m.vdv(x10, True), "dt"),
+    (lambda: m.stroke_hits(x10, None), "stroke"),
+    (lambda: m.comfort_reaction(np.array([0.1, 0.2])), "a_w"),
+    (lambda: m.comfort_reaction("0.1"), "a_w"),
+])
+def test_wrong_kind_of_input_raises_type_error_naming_argument(call, name: str) -> None:
+    # the package convention (mr_suspension_env.validation): a bad value is a ValueError, an
+    # object of the wrong kind (a sequence or a string for a number, a non-real array) a TypeError
+    with pytest.raises(TypeError, match=rf"\b{name}\b"):
+        call()
+
+
+def test_scalars_accept_numpy_numbers() -> None:
+    assert m.comfort_reaction(np.float32(0.1)) == m.comfort_reaction(np.array(0.1)) == "not uncomfortable"
+    assert m.vdv(x10, np.float64(1e-3)) == m.vdv(x10, 1e-3)
 
 
 def _episode(**changes):
