@@ -17,7 +17,7 @@ expected, a complex or non-numeric array), ``ValueError`` for a bad value (empty
 dimensionality, non-positive ``dt`` or parameters, mismatched lengths).
 
 References: ISO 2631-1:1997 Annex A (Wk, parameters as tabulated in ISO 8041) and Annex C
-(comfort reactions); see ``/work/shared/reference/domain.md`` of the project.
+(comfort reactions); the formulas and tables are collected in ``docs/physics.md``.
 """
 
 from __future__ import annotations

@@ -9,11 +9,11 @@ import pytest
 
 from mr_suspension_env import metrics as m
 
-# ISO 2631-1 Table 3, |Wk| at the third-octave centres 0.5 ... 80 Hz (typed from domain.md).
+# ISO 2631-1 Table 3, |Wk| at the third-octave centres 0.5 ... 80 Hz (as listed in docs/physics.md).
 ISO_WK = [0.418, 0.459, 0.477, 0.482, 0.484, 0.494, 0.531, 0.631, 0.804, 0.967, 1.039, 1.054,
           1.036, 0.988, 0.902, 0.768, 0.636, 0.513, 0.405, 0.314, 0.246, 0.186, 0.132]
 
-# The analog Wk matches the 3-digit table within ~1.5 % (domain.md; the worst case is 80 Hz);
+# The analog Wk matches the 3-digit table within ~1.5 % (docs/physics.md; the worst case is 80 Hz);
 # 2 % leaves room for that plus the table's rounding (0.0005 / 0.132 = 0.4 % at worst).
 TABLE_RTOL = 0.02
 

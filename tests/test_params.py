@@ -38,14 +38,14 @@ def test_derived_quantities() -> None:
     assert p.wheel_hop_frequency == pytest.approx(math.sqrt((ks + kt) / mu) / (2 * math.pi), rel=1e-14)
     assert p.invariant_frequency == pytest.approx(math.sqrt(kt / mu) / (2 * math.pi), rel=1e-14)
     # The exact undamped modes of the two-mass system, roots in w^2 of
-    # m_s m_u w^4 - [k_s (m_s + m_u) + k_t m_s] w^2 + k_s k_t = 0 (D(s) of domain.md, c = 0):
+    # m_s m_u w^4 - [k_s (m_s + m_u) + k_t m_s] w^2 + k_s k_t = 0 (D(s) of docs/physics.md, c = 0):
     # the one-mass formulas above approximate them to the coupling, k_s / k_t ~ 15 %, squared
     # and shared between the modes: 0.15 % (body) and 0.1 % (wheel) here, within 0.5 %.
     w2 = np.sort(np.roots([ms * mu, -(ks * (ms + mu) + kt * ms), ks * kt]).real)
     body, wheel = np.sqrt(w2) / (2 * math.pi)  # 1.188 Hz, 10.99 Hz
     assert p.body_frequency == pytest.approx(body, rel=5e-3)
     assert p.wheel_hop_frequency == pytest.approx(wheel, rel=5e-3)
-    # equations.md: body about 1.2-1.3 Hz, wheel hop about 11 Hz; domain.md: invariant 10.25 Hz
+    # docs/physics.md: body about 1.19 Hz, wheel hop about 11.0 Hz, invariant point 10.25 Hz
     assert p.body_frequency == pytest.approx(1.2, abs=0.015)
     assert p.wheel_hop_frequency == pytest.approx(11.0, abs=0.1)
     assert p.invariant_frequency == pytest.approx(10.25, abs=0.005)
