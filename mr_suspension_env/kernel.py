@@ -1,0 +1,305 @@
+"""The batch step kernel: one control period of n cars, their roads and their episode totals.
+
+Everything a period needs lives in three typed bundles (numba named tuples):
+
+* ``Plant``: constants of the quarter car, its damper and the task (SI units);
+* ``Cars``: run-time arrays of the n cars (state, command, signals, reward, flags);
+* ``Streams``: per-car road streams and episode accumulators.
+
+Roads: each car's road height [m] and velocity [m/s] on the half-step grid t = j sim_dt / 2 is
+``table[j, :, car] + filter state``. Tabulated roads (deterministic profiles, or random roads
+without a stream) fill a column once; streamed roads (ISO 8608 by shaping filter) advance a
+two-state filter per half step from counter-based noise, so a reset costs O(1) per car and no
+memory grows with the episode. Cars at different periods advance in the same call.
+
+Episode totals are accumulated at the physics rate, every RK4 step (``TOTAL_NAMES``), including
+the ISO 2631-1 Wk filter run as second-order sections, so nothing of the episode's length is
+stored; ``episode.py`` turns them into metrics.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import llvmlite.binding as llvm
+import numpy as np
+from numba import njit, prange
+from numpy.typing import NDArray
+
+from .dynamics import N_COSTS, Physics, _forces, _rk4_step, _store_force_signals, _store_state_signals
+from .road_filter import road_filter_step
+
+__all__ = ["Plant", "Cars", "Streams", "TOTAL_NAMES", "N_TOTALS", "N_WK_SECTIONS", "advance",
+           "PARALLEL_THRESHOLD"]
+
+# The batch loop touches a dozen array rows; LLVM's default budget of run-time alias checks
+# (128) is too small for it and leaves the loop scalar. Raising it changes no result.
+llvm.set_option("", "-vectorize-memory-check-threshold=1024")
+
+#: Episode totals accumulated every physics step (columns of ``Streams.totals``).
+TOTAL_NAMES: tuple[str, ...] = (
+    "acc_sq",          # sum z_s''^2 [m^2/s^4]
+    "acc_w_sq",        # sum a_w^2, a_w the Wk-weighted z_s'' [m^2/s^4]
+    "acc_w_4",         # sum a_w^4 [m^4/s^8]
+    "acc_peak",        # max |z_s''| [m/s^2]
+    "tire",            # sum dynamic tire force [N]
+    "tire_sq",         # sum (dynamic tire force)^2 [N^2]
+    "lift_off",        # count of steps with no contact force
+    "deflection_sq",   # sum (z_s - z_u)^2 [m^2]
+    "deflection_peak", # max |z_s - z_u| [m]
+    "stroke_hits",     # entries into |z_s - z_u| >= stroke
+    "outside",         # 1 while |z_s - z_u| >= stroke (state of the hit counter)
+    "current_abs",     # sum |I| [A]
+    "current_sq",      # sum I^2 [A^2]
+    "current_change",  # sum |I_k - I_(k-1)| [A]
+    "current_last",    # I of the last step [A]
+    "switches",        # crossings of the switch threshold
+    "above",           # 1 while I >= threshold (state of the crossing counter)
+)
+(T_ACC_SQ, T_ACC_W_SQ, T_ACC_W_4, T_ACC_PEAK, T_TIRE, T_TIRE_SQ, T_LIFT, T_DEFL_SQ, T_DEFL_PEAK,
+ T_HITS, T_OUTSIDE, T_CUR_ABS, T_CUR_SQ, T_CUR_CHANGE, T_CUR_LAST, T_SWITCHES, T_ABOVE) = range(17)
+N_TOTALS = len(TOTAL_NAMES)
+N_WK_SECTIONS = 4  # Wk = four biquads; two states each (transposed direct form II)
+
+PARALLEL_THRESHOLD = 256  # cars; below it the serial build is faster
+BLOCK = 128               # cars per block (one thread's share at a time)
+
+
+class Plant(NamedTuple):
+    """Constants of one task (SI units); built once by ``Simulation``."""
+
+    physics: Physics                   # the quarter car's constants
+    damper_table: NDArray[np.float64]  # damper.table (see damper.py)
+    static_load: float                 # (m_s + m_u) g [N]
+    stroke: float                      # [m]
+    max_current: float                 # [A]
+    switch_threshold: float            # current whose crossings count as switches [A]
+    weights: NDArray[np.float64]       # reward weights, COST_NAMES order
+    wk_sections: NDArray[np.float64]   # (N_WK_SECTIONS, 6) Wk at sim_dt, scipy sos layout
+    sim_dt: float                      # RK4 step [s]
+    substeps: int                      # RK4 steps per control period
+    max_periods: int                   # truncation length [periods]
+
+
+class Cars(NamedTuple):
+    """Run-time arrays of n cars, batch last (written by ``advance`` for the active cars)."""
+
+    state: NDArray[np.float64]         # (5, n) dynamics.STATE_NAMES
+    command: NDArray[np.float64]       # (n,) current held over the period [A]
+    active: NDArray[np.bool_]          # (n,) cars to advance
+    period: NDArray[np.int64]          # (n,) periods done in each car's episode
+    signals: NDArray[np.float64]       # (N_SIGNALS, n) at each car's current time
+    returns: NDArray[np.float64]       # (1 + N_COSTS, n) reward, then -weight * cost terms
+    flags: NDArray[np.bool_]           # (2, n) terminated (non-finite), truncated
+    observation: NDArray[np.float32]   # (n, k) the observed signal rows
+    observation_index: NDArray[np.intp]  # (k,) rows of signals observed
+
+
+class Streams(NamedTuple):
+    """Per-car road streams and episode accumulators."""
+
+    road_state: NDArray[np.float64]    # (2, n) shaping-filter height [m] and velocity [m/s]
+    road_coefficients: NDArray[np.float64]  # (7, n) packed filter coefficients (0: no stream)
+    road_key: NDArray[np.uint64]       # (n,) noise key of each car's stream
+    road_table: NDArray[np.float64]    # (rows, 2, n) tabulated heights and velocities
+    road_window: NDArray[np.float64]   # (2 substeps + 1, 2, n) the table over the coming period
+    scratch: NDArray[np.float64]       # (4, n) body_acc, tire force, deflection, current of a step
+    wk_state: NDArray[np.float64]      # (n, 2 N_WK_SECTIONS) Wk filter states (car-major)
+    totals: NDArray[np.float64]        # (n, N_TOTALS) episode totals, TOTAL_NAMES (car-major)
+
+
+@njit(cache=True)
+def _fill_window(table: NDArray[np.float64], window: NDArray[np.float64],
+                 period: NDArray[np.int64], n_sub: int, lo: int, hi: int) -> None:
+    """Copy each car's tabulated road over its coming period (half-steps 0 .. 2 n_sub) into
+    ``window`` (2 n_sub + 1, 2, n): the RK4 loop then reads contiguous rows although the cars
+    may be at different periods."""
+    last = table.shape[0] - 1
+    for j in range(2 * n_sub + 1):
+        for i in range(lo, hi):
+            row = 2 * period[i] * n_sub + j
+            r = row if row < last else last
+            window[j, 0, i] = table[r, 0, i]
+            window[j, 1, i] = table[r, 1, i]
+
+
+@njit(cache=True, inline="always")
+def _biquad(sections: NDArray[np.float64], k: int, wk: NDArray[np.float64], i: int, x: float,
+            on: bool) -> float:
+    """Sample x through Wk section k (transposed direct form II), its states those of car i."""
+    s1, s2 = wk[i, 2 * k], wk[i, 2 * k + 1]
+    y = sections[k, 0] * x + s1
+    wk[i, 2 * k] = sections[k, 1] * x - sections[k, 4] * y + s2 if on else s1
+    wk[i, 2 * k + 1] = sections[k, 2] * x - sections[k, 5] * y if on else s2
+    return y
+
+
+@njit(cache=True, inline="always")
+def _weighted(sections: NDArray[np.float64], wk: NDArray[np.float64], i: int, x: float,
+              on: bool) -> float:
+    """One sample through the N_WK_SECTIONS = 4 Wk sections (written out: a loop here keeps
+    LLVM from vectorising the loop over cars)."""
+    x = _biquad(sections, 0, wk, i, x, on)
+    x = _biquad(sections, 1, wk, i, x, on)
+    x = _biquad(sections, 2, wk, i, x, on)
+    return _biquad(sections, 3, wk, i, x, on)
+
+
+@njit(cache=True, fastmath={"contract"}, error_model="numpy")
+def advance_block(plant: Plant, cars: Cars, streams: Streams, lo: int, hi: int) -> int:
+    """Advance the active cars lo <= i < hi by one control period each: ``substeps`` RK4 steps
+    with the command held, the road streams, the reward terms (averaged over the steps) and the
+    episode totals (every step). Inactive cars are left as they are, except signal rows 7-13,
+    which are recomputed from their unchanged state, and their returns and flags, which read 0.
+    Returns how many episodes ended."""
+    physics, table = plant.physics, plant.damper_table
+    state, command, active, period = cars.state, cars.command, cars.active, cars.period
+    signals, returns, flags = cars.signals, cars.returns, cars.flags
+    road_state, coefficients, keys = streams.road_state, streams.road_coefficients, streams.road_key
+    wk, totals, sections = streams.wk_state, streams.totals, plant.wk_sections
+    scratch = streams.scratch
+    dt = plant.sim_dt
+    n_sub = plant.substeps
+    inv_sub = 1.0 / n_sub
+    inv_static = 1.0 / plant.static_load
+    inv_stroke = 1.0 / plant.stroke
+    inv_imax = 1.0 / plant.max_current
+    lag = physics.inv_time_constant > 0.0
+    window = streams.road_window
+    if streams.road_table.shape[0] > 1:  # (a single row of zeros: every road is streamed)
+        _fill_window(streams.road_table, window, period, n_sub, lo, hi)
+    # Unsigned loop indices: numba then emits no negative-index wraparound, which would keep
+    # LLVM from vectorising the loops over cars.
+    first = np.uint64(lo)
+    last = np.uint64(hi)
+    for i in range(first, last):
+        on = active[i]
+        if not lag:
+            state[4, i] = command[i] if on else state[4, i]  # no lag: the command is applied
+        for q in range(1 + N_COSTS):
+            returns[q, i] = 0.0  # inactive cars report no reward
+    for sub in range(n_sub):
+        for i in range(first, last):  # straight-line code with selects: vectorised over cars
+            on = active[i]
+            row = 2 * (period[i] * n_sub + sub)  # half-step index of this RK4 step's start
+            key = keys[i]
+            h0, v0 = road_state[0, i], road_state[1, i]
+            h1, v1 = road_filter_step(h0, v0, coefficients, i, key, row)
+            h2, v2 = road_filter_step(h1, v1, coefficients, i, key, row + 1)
+            zr0, vr0 = window[2 * sub, 0, i] + h0, window[2 * sub, 1, i] + v0
+            zr1, vr1 = window[2 * sub + 1, 0, i] + h1, window[2 * sub + 1, 1, i] + v1
+            zr2, vr2 = window[2 * sub + 2, 0, i] + h2, window[2 * sub + 2, 1, i] + v2
+            zs, vs, zu, vu, current = state[0, i], state[1, i], state[2, i], state[3, i], state[4, i]
+            nzs, nvs, nzu, nvu, ncur = _rk4_step(zs, vs, zu, vu, current, command[i], zr0, vr0,
+                                                 zr1, vr1, zr2, vr2, dt, physics, table)
+            f_susp, _, f_tire = _forces(nzs, nvs, nzu, nvu, ncur, zr2, vr2, physics, table)
+            body_acc = -f_susp * physics.inv_sprung_mass                     # eq. (1)
+            deflection = nzs - nzu
+            state[0, i] = nzs if on else zs
+            state[1, i] = nvs if on else vs
+            state[2, i] = nzu if on else zu
+            state[3, i] = nvu if on else vu
+            state[4, i] = ncur if on else current
+            road_state[0, i] = h2 if on else h0
+            road_state[1, i] = v2 if on else v0
+            tire_load = f_tire * inv_static
+            travel = deflection * inv_stroke
+            effort = ncur * inv_imax
+            returns[1, i] += body_acc * body_acc if on else 0.0  # (x ** 2 would not vectorise)
+            returns[2, i] += tire_load * tire_load if on else 0.0
+            returns[3, i] += travel * travel if on else 0.0
+            returns[4, i] += effort * effort if on else 0.0
+            scratch[0, i] = body_acc
+            scratch[1, i] = f_tire
+            scratch[2, i] = deflection
+            scratch[3, i] = ncur
+        for i in range(first, last):  # a loop of its own: with the RK4 step LLVM gives up
+            on = active[i]
+            body_acc, f_tire, deflection, ncur = scratch[0, i], scratch[1, i], scratch[2, i], scratch[3, i]
+            acc_w = _weighted(sections, wk, i, body_acc, on)
+            acc_w_sq = acc_w * acc_w
+            abs_acc = abs(body_acc)
+            abs_defl = abs(deflection)
+            outside = 1.0 if abs_defl >= plant.stroke else 0.0
+            above = 1.0 if ncur >= plant.switch_threshold else 0.0
+            totals[i, T_ACC_SQ] += body_acc * body_acc if on else 0.0
+            totals[i, T_ACC_W_SQ] += acc_w_sq if on else 0.0
+            totals[i, T_ACC_W_4] += acc_w_sq * acc_w_sq if on else 0.0
+            peak = totals[i, T_ACC_PEAK]
+            totals[i, T_ACC_PEAK] = abs_acc if (on & (abs_acc > peak)) else peak
+            totals[i, T_TIRE] += f_tire if on else 0.0
+            totals[i, T_TIRE_SQ] += f_tire * f_tire if on else 0.0
+            totals[i, T_LIFT] += 1.0 if (on & (plant.static_load + f_tire <= 0.0)) else 0.0
+            totals[i, T_DEFL_SQ] += deflection * deflection if on else 0.0
+            peak = totals[i, T_DEFL_PEAK]
+            totals[i, T_DEFL_PEAK] = abs_defl if (on & (abs_defl > peak)) else peak
+            was_outside = totals[i, T_OUTSIDE]
+            totals[i, T_HITS] += outside * (1.0 - was_outside) if on else 0.0
+            totals[i, T_OUTSIDE] = outside if on else was_outside
+            totals[i, T_CUR_ABS] += abs(ncur) if on else 0.0
+            totals[i, T_CUR_SQ] += ncur * ncur if on else 0.0
+            previous = totals[i, T_CUR_LAST]
+            totals[i, T_CUR_CHANGE] += abs(ncur - previous) if on else 0.0
+            totals[i, T_CUR_LAST] = ncur if on else previous
+            was_above = totals[i, T_ABOVE]
+            totals[i, T_SWITCHES] += abs(above - was_above) if on else 0.0
+            totals[i, T_ABOVE] = above if on else was_above
+    for i in range(first, last):
+        _store_state_signals(signals, i, active[i], state[0, i], state[1, i], state[2, i],
+                             state[3, i], state[4, i])
+    for i in range(first, last):  # every car: see _store_force_signals
+        j = 2 * n_sub if active[i] else 0
+        zr = window[j, 0, i] + road_state[0, i]
+        vr = window[j, 1, i] + road_state[1, i]
+        _store_force_signals(signals, i, state[0, i], state[1, i], state[2, i], state[3, i],
+                             state[4, i], zr, vr, physics, table)
+    ended = 0
+    for i in range(first, last):
+        on = active[i]
+        r0 = -plant.weights[0] * (returns[1, i] * inv_sub)
+        r1 = -plant.weights[1] * (returns[2, i] * inv_sub)
+        r2 = -plant.weights[2] * (returns[3, i] * inv_sub)
+        r3 = -plant.weights[3] * (returns[4, i] * inv_sub)
+        returns[0, i] = r0 + r1 + r2 + r3 if on else 0.0
+        returns[1, i] = r0 if on else 0.0
+        returns[2, i] = r1 if on else 0.0
+        returns[3, i] = r2 if on else 0.0
+        returns[4, i] = r3 if on else 0.0
+        finite = (math.isfinite(state[0, i]) & math.isfinite(state[1, i])
+                  & math.isfinite(state[2, i]) & math.isfinite(state[3, i])
+                  & math.isfinite(state[4, i]))
+        done = period[i] + 1
+        flags[0, i] = (not finite) if on else False
+        flags[1, i] = (finite & (done >= plant.max_periods)) if on else False
+        period[i] = done if on else period[i]
+        ended += (flags[0, i] | flags[1, i]) if on else False
+    observed = cars.observation_index
+    observation = cars.observation
+    for i in range(first, last):
+        for q in range(observed.size):
+            observation[i, q] = signals[observed[q], i] if active[i] else 0.0
+    return ended
+
+
+@njit(cache=True, parallel=True)
+def _advance_parallel(plant: Plant, cars: Cars, streams: Streams) -> int:
+    """``advance_block`` over all cars, blocks of BLOCK cars shared among numba's threads."""
+    n = cars.state.shape[1]
+    n_blocks = (n + BLOCK - 1) // BLOCK
+    ended = 0
+    for block in prange(n_blocks):
+        lo = block * BLOCK
+        hi = lo + BLOCK if lo + BLOCK < n else n
+        ended += advance_block(plant, cars, streams, lo, hi)
+    return ended
+
+
+def advance(plant: Plant, cars: Cars, streams: Streams, parallel: bool = False) -> int:
+    """One control period for every active car; returns how many episodes ended. With
+    ``parallel`` and at least PARALLEL_THRESHOLD cars, blocks of cars go to numba's threads:
+    faster on an idle machine, much slower when other processes compete for the cores."""
+    n = cars.state.shape[1]
+    if parallel and n >= PARALLEL_THRESHOLD:
+        return _advance_parallel(plant, cars, streams)
+    return advance_block(plant, cars, streams, 0, n)
