@@ -17,10 +17,10 @@ from .roads import ISO8608, Bump, Chirp, FromSamples, Road, Sine, Step, make_roa
 
 __version__ = "0.1.0"
 
-from .env import DEFAULT_MAX_EPISODE_STEPS, ENV_ID  # noqa: E402
+from .env import ENV_ID  # noqa: E402
 
 __all__ = [
-    "ENV_ID", "DEFAULT_MAX_EPISODE_STEPS", "make", "MRQuarterCarEnv", "MRQuarterCarVectorEnv",
+    "ENV_ID", "make", "MRQuarterCarEnv", "MRQuarterCarVectorEnv",
     "QuarterCarParams", "Damper", "PolynomialMRDamper", "LinearDamper",
     "Road", "Sine", "Chirp", "Bump", "Step", "ISO8608", "FromSamples", "make_road",
 ]
@@ -30,18 +30,13 @@ if ENV_ID not in gym.registry:
         id=ENV_ID,
         entry_point="mr_suspension_env.env:MRQuarterCarEnv",
         vector_entry_point="mr_suspension_env.vector_env:MRQuarterCarVectorEnv",
-        max_episode_steps=DEFAULT_MAX_EPISODE_STEPS,
+        # no TimeLimit: the env truncates itself at ``duration`` and reports its length in
+        # ``env.spec.max_episode_steps``
     )
 
 
 def make(**kwargs: Any) -> gym.Env:
-    """``gym.make(ENV_ID, **kwargs)`` with ``max_episode_steps`` matched to ``duration`` and
-    ``control_dt`` (the registered TimeLimit assumes 10 s at 5 ms)."""
-    from .simulation import SuspensionTask
-
-    task_kwargs = {k: kwargs[k] for k in ("duration", "control_dt", "sim_dt") if k in kwargs}
-    steps = SuspensionTask(**task_kwargs).n_steps
-    kwargs.setdefault("max_episode_steps", steps)
+    """``gym.make(ENV_ID, **kwargs)``: the episode length follows ``duration`` either way."""
     return gym.make(ENV_ID, **kwargs)
 
 

@@ -2,36 +2,24 @@
 
 from __future__ import annotations
 
-import operator
-from collections.abc import Mapping, Sequence
+import dataclasses
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import logger, spaces
+from gymnasium import spaces
+from gymnasium.envs.registration import EnvSpec
 from numpy.typing import NDArray
 
-from .damper import Damper
-from .dynamics import COST_NAMES, SIGNAL_INDEX
-from .episode import single_episode_metrics
-from .params import QuarterCarParams
 from .render import render_frame
 from .roads import Road, make_road
-from .simulation import DEFAULT_OBSERVATION, Simulation, SuspensionTask, TaskDescription, make_task, check_command
+from .simulation import Simulation, SuspensionTask, TaskDescription, check_command, make_task
+from .step import INFO_SIGNALS, NON_FINITE_REWARD, REWARD_TERM_KEYS, reset_values, single_info, step_batch
 
-__all__ = ["MRQuarterCarEnv", "observation_space_for", "INFO_SIGNALS"]
+__all__ = ["MRQuarterCarEnv", "observation_space_for", "INFO_SIGNALS", "ENV_ID",
+           "NON_FINITE_REWARD", "REWARD_TERM_KEYS"]
 
-#: Signals copied into every step's info (SI units; see dynamics.SIGNAL_NAMES).
-INFO_SIGNALS: tuple[str, ...] = ("body_acc", "deflection", "tire_force", "current", "road_height")
-_INFO_INDEX = [SIGNAL_INDEX[name] for name in INFO_SIGNALS]
-_pick_info = operator.itemgetter(*_INFO_INDEX)
-#: The TimeLimit of the registration: 10 s at the default 5 ms control period.
-DEFAULT_MAX_EPISODE_STEPS = 2000
 ENV_ID = "MRQuarterCar-v0"
-
-#: Reward of the step on which the state became non-finite (finite, so learners ingest no NaN).
-NON_FINITE_REWARD = -1.0e6
-REWARD_TERM_KEYS: tuple[str, ...] = tuple(f"reward_{name}" for name in COST_NAMES)
 
 
 def observation_space_for(task: SuspensionTask) -> spaces.Box:
@@ -89,7 +77,9 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
 
     ## Episode End
 
-    Truncation after ``duration`` seconds (10 s: 2000 steps at 5 ms). Termination only if the
+    Truncation after ``duration`` seconds (10 s: 2000 steps at 5 ms), by the env itself: the
+    registration has no TimeLimit, ``gym.make(..., duration=30.0)`` gives 30 s episodes, and
+    ``env.spec.max_episode_steps`` reports duration / control_dt. Termination only if the
     state becomes non-finite (``info["non_finite_state"]``); non-finite observation entries
     are then returned as 0, the reward is ``NON_FINITE_REWARD`` (-1e6), reported as the term
     ``info["reward_non_finite"]`` with the other terms 0.
@@ -106,59 +96,59 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
     - ``reward_weights``: a mapping of cost term to weight (missing terms take the defaults).
     - ``render_mode``: ``None`` or ``"rgb_array"`` (a drawing of the car on the road).
 
-    When ``duration`` or ``control_dt`` change the number of steps, pass the matching
-    ``max_episode_steps`` to ``gym.make`` (or use ``mr_suspension_env.make``), because the
-    registered TimeLimit is 2000 steps.
-
     Every step's info: ``body_acc`` [m/s^2], ``deflection`` [m], ``tire_force`` [N] (dynamic),
     ``current`` [A] (applied), ``road_height`` [m], the ``reward_<term>`` values, ``time`` [s],
     ``action_clipped``, ``clipped_actions``; the final step adds ``episode_metrics``.
 
     ## Version History
 
-    - v0: initial release.
+    - v0: initial release. Second pass (same id, no behaviour a v0 user relied on removed):
+      ISO 8608 roads by shaping filter, generated as the episode runs (``method="harmonic"``
+      keeps the harmonic superposition); episode metrics at the physics rate; the env
+      truncates itself at ``duration`` (no registered TimeLimit); ``render_fps`` is the control
+      rate; ``sim_dt`` outside RK4's stability region is refused.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 200}
 
-    def __init__(self, *, params: QuarterCarParams | None = None, damper: Damper | None = None,
-                 road: Road | str | None = None, sim_dt: float = 0.001, control_dt: float = 0.005,
-                 duration: float = 10.0, observation: Sequence[str] = DEFAULT_OBSERVATION,
-                 reward_weights: Mapping[str, float] | None = None,
-                 render_mode: str | None = None) -> None:
+    def __init__(self, *, render_mode: str | None = None, **task: Any) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, "
-                             f"got {render_mode!r}")
-        if road is not None and not isinstance(road, (Road, str)):
-            raise TypeError(f"road must be a Road or a road name, got {road!r}")
-        self.task = make_task(params=params, damper=damper, road=road, sim_dt=sim_dt,
-                              control_dt=control_dt, duration=duration, observation=observation,
-                              reward_weights=reward_weights)
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']} "
+                             f"(no 'human' window: record rgb_array frames), got {render_mode!r}")
+        if "road" in task and task["road"] is not None and not isinstance(task["road"], (Road, str)):
+            raise TypeError(f"road must be a Road or a road name, got {task['road']!r}")
+        self.task = make_task(**task)
         self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": 1.0 / self.task.control_dt}
         self.action_space = spaces.Box(0.0, self.task.max_current, (1,), np.float32)
         self.observation_space = observation_space_for(self.task)
         self._sim = Simulation(self.task, 1)
         self._clipped = 0
         self._needs_reset = True
-        self._warned_time_limit = False
 
     @property
     def max_steps(self) -> int:
         """Steps per episode (duration / control_dt)."""
         return self.task.n_steps
 
+    @property
+    def spec(self) -> EnvSpec | None:
+        """The registration spec; ``max_episode_steps`` is this env's own episode length."""
+        return self._spec
+
+    @spec.setter
+    def spec(self, value: EnvSpec | None) -> None:
+        if value is not None and value.max_episode_steps is None:
+            value = dataclasses.replace(value, max_episode_steps=self.task.n_steps)
+        self._spec = value
+
+    _spec: EnvSpec | None = None
+
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[NDArray[np.float32], dict[str, Any]]:
         """Start an episode on a new road realisation. ``options={"road": Road or name}`` drives
         this episode on another road profile; other option keys raise ``ValueError``."""
         super().reset(seed=seed)
-        if self.spec is not None and self.spec.id == ENV_ID and not self._warned_time_limit:
-            self._warned_time_limit = True
-            if self.task.n_steps > DEFAULT_MAX_EPISODE_STEPS:
-                logger.warn(f"{ENV_ID} is registered with max_episode_steps="
-                            f"{DEFAULT_MAX_EPISODE_STEPS}, but this episode lasts {self.task.n_steps} "
-                            f"steps: unless gym.make got max_episode_steps={self.task.n_steps} (or "
-                            "mr_suspension_env.make was used), the TimeLimit ends it early")
         road = None
         if options:
             unknown = sorted(set(options) - {"road"})
@@ -168,9 +158,8 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
         self._sim.reset_car(0, self.np_random, road)
         self._clipped = 0
         self._needs_reset = False
-        signals = self._sim.signals[:, 0]
-        info: dict[str, Any] = dict(zip(INFO_SIGNALS, signals[_INFO_INDEX].tolist()))
-        info["time"] = 0.0
+        values = reset_values(self._sim)[:, 0].tolist()
+        info: dict[str, Any] = dict(zip((*INFO_SIGNALS, "time"), values))
         return self._sim.observation()[0], info
 
     def step(self, action: NDArray[np.float32]) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
@@ -180,33 +169,16 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
         sim = self._sim
         command, clipped = check_command(action, self.task.max_current)
         self._clipped += clipped
-        sim.command[0] = command
+        sim.cars.command[0] = command
         observation, ended = sim.advance()
-        observation = observation[0]
-        reward, r_comfort, r_road, r_space, r_effort = sim.returns[:, 0].tolist()
-        # reward == r_comfort + r_road + r_space + r_effort exactly (summed in that order)
-        body_acc, deflection, tire_force, current, road_height = _pick_info(sim.signals[:, 0].tolist())
-        steps = int(sim.step_index[0])
-        info: dict[str, Any] = {
-            "body_acc": body_acc, "deflection": deflection, "tire_force": tire_force,
-            "current": current, "road_height": road_height,
-            "reward_comfort": r_comfort, "reward_road_holding": r_road,
-            "reward_working_space": r_space, "reward_effort": r_effort,
-            "time": steps * self.task.control_dt, "action_clipped": clipped,
-            "clipped_actions": self._clipped,
-        }
-        terminated, truncated = sim.flags[:, 0].tolist()
+        batch = step_batch(sim, observation, ended)
+        info = single_info(batch, clipped, self._clipped)
         if ended:
             self._needs_reset = True
-            if terminated:  # the terms are NaN or inf: report the penalty as its own term
-                info["non_finite_state"] = True
-                observation = np.nan_to_num(observation, nan=0.0, posinf=0.0, neginf=0.0)
-                reward = NON_FINITE_REWARD
-                info.update(dict.fromkeys(REWARD_TERM_KEYS, 0.0), reward_non_finite=NON_FINITE_REWARD)
-            info["episode_metrics"] = single_episode_metrics(sim)
-        return observation, reward, terminated, truncated, info
+        return (batch.observation[0], float(batch.rewards[0]), bool(batch.terminated[0]),
+                bool(batch.truncated[0]), info)
 
     def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode != "rgb_array":
             return None
-        return render_frame(self._sim.signals[:, 0], self.task.params.stroke)
+        return render_frame(self._sim.cars.signals[:, 0], self.task.params.stroke)

@@ -120,7 +120,7 @@ def wk_response(f: ArrayLike) -> np.ndarray:
     return response
 
 
-def wk_bilinear_sos(dt: float) -> np.ndarray:
+def wk_bilinear_sos(dt: float, band_limit: bool = True) -> np.ndarray:
     """Causal digital Wk filter: each analog section pre-warped at its corners, then bilinear.
 
     For streaming use (``scipy.signal.sosfilt`` with ``zi``) and ``wk_weight(method="bilinear")``.
@@ -138,8 +138,12 @@ def wk_bilinear_sos(dt: float) -> np.ndarray:
     Parameters
     ----------
     dt : float
-        Sample interval [s]; must be < 1 / (2 x 100 Hz) = 5 ms so the 100 Hz corner lies below
-        the Nyquist frequency (the env's default 5 ms is therefore rejected).
+        Sample interval [s]; with ``band_limit`` it must be < 1 / (2 x 100 Hz) = 5 ms so the
+        100 Hz corner lies below the Nyquist frequency.
+    band_limit : bool
+        Include the 100 Hz band-limiting low-pass H_l (default). Without it that section is
+        the identity, which lets a sampler below 200 Hz weight what it can represent (the
+        missing section's gain below 50 Hz is 0.97 or more).
 
     Returns
     -------
@@ -148,12 +152,15 @@ def wk_bilinear_sos(dt: float) -> np.ndarray:
         are accelerations [m/s^2].
     """
     fs = 1.0 / check_positive("dt", dt)
-    if 2.0 * _F2 >= fs:
+    if band_limit and 2.0 * _F2 >= fs:
         raise ValueError(f"dt must be < {1.0 / (2.0 * _F2)} s (sample rate > {2.0 * _F2} Hz) "
                          f"for the bilinear Wk filter, got dt={dt!r}; use method='fft'")
     warped = 2.0 * fs * np.tan(_wk_angular_corners() / (2.0 * fs))
     sos = []
-    for b, a in _wk_sections(*warped):
+    for k, (b, a) in enumerate(_wk_sections(*warped)):
+        if k == 1 and not band_limit:  # H_l left out: the identity section
+            sos.append(np.array([1.0, 0.0, 0.0, 1.0, 0.0, 0.0]))
+            continue
         bz, az = signal.bilinear(b, a, fs)
         sos.append(np.concatenate([bz / az[0], az / az[0]]))
     return np.array(sos)

@@ -20,10 +20,14 @@ from numba import njit
 from numpy.typing import NDArray
 
 from .damper import Damper, PolynomialMRDamper
-from .dynamics import (COST_NAMES, N_COSTS, N_RECORDED, N_SIGNALS, SIGNAL_INDEX, SIGNAL_NAMES,
-                       QuarterCarModel, advance_batch, advance_cars, physics_substeps)
+from .dynamics import (COST_NAMES, N_COSTS, N_SIGNALS, SIGNAL_INDEX, SIGNAL_NAMES,
+                       QuarterCarModel, physics_substeps)
+from .kernel import N_TOTALS, N_WK_SECTIONS, Cars, Plant, Streams, advance
+from .metrics import wk_bilinear_sos
+from .road_filter import N_FILTER_COEFFS
 from .params import QuarterCarParams, check_nonnegative, check_positive
-from .roads import ISO8608, Road, make_road
+from .roads import ISO8608, Road, RoadRealisation, make_road
+from .stability import check_sim_dt
 
 __all__ = [
     "DEFAULT_OBSERVATION",
@@ -125,6 +129,7 @@ class SuspensionTask:
         if 0.0 < tau < 0.5 * sim_dt:  # RK4 is unstable for the lag once sim_dt / tau > 2.785
             raise ValueError(f"the damper's time_constant ({tau!r} s) must be 0 or >= sim_dt / 2 "
                              f"({0.5 * sim_dt!r} s): RK4 cannot integrate a faster current lag")
+        check_sim_dt(self.model, sim_dt)  # RK4's stability region, from the linearisation
         if isinstance(self.road, (Road, str)):
             set_(self, "road", make_road(self.road))
         elif isinstance(self.road, Sequence):
@@ -176,6 +181,25 @@ class SuspensionTask:
     def max_current(self) -> float:
         """Upper bound of the action [A]."""
         return self.damper.max_current
+
+    @property
+    def switch_threshold(self) -> float:
+        """Current [A] whose crossings the episode metrics count as switches (half of I_max)."""
+        return 0.5 * self.damper.max_current
+
+    def plant(self, max_periods: int | None = None) -> Plant:
+        """The kernel's constants for this task, truncating after ``max_periods`` (default
+        n_steps). The Wk filter runs at sim_dt; below a 200 Hz physics rate its 100 Hz band
+        limit lies beyond Nyquist and is left out."""
+        p = self.params
+        band_limit = self.sim_dt < 1.0 / 200.0
+        return Plant(
+            physics=self.model.physics, damper_table=self.model.table,
+            static_load=p.static_load, stroke=p.stroke,
+            max_current=self.max_current, switch_threshold=self.switch_threshold,
+            weights=self.weights, wk_sections=wk_bilinear_sos(self.sim_dt, band_limit=band_limit),
+            sim_dt=self.sim_dt, substeps=self.n_sub,
+            max_periods=self.n_steps if max_periods is None else int(max_periods))
 
     def road_for(self, car: int) -> Road:
         """The road profile of car ``car`` (the same for all unless a sequence was given)."""
@@ -230,17 +254,13 @@ class TaskDescription:
 class Simulation:
     """Run-time arrays of n cars on one task, advanced one control period at a time.
 
-    Attributes (read them; write only ``command``)
-    ----------
-    state : (5, n) float64, rows dynamics.STATE_NAMES
-    command : (n,) float64, the commanded current [A] held over the next period
-    signals : (N_SIGNALS, n) float64, rows dynamics.SIGNAL_NAMES, at each car's current time
-    step_index : (n,) int64, control periods done in each car's episode
-    history : (n_steps, n, 4) float64, dynamics.RECORDED_SIGNALS after every period
-    returns : (1 + N_COSTS, n) float64, of the last period: the reward, then the reward terms
-        (-weight * cost, COST_NAMES order) that add up to it
-    flags : (2, n) bool, of the last period: terminated (non-finite state), truncated
-    road : (n_samples, 2, n) float64, road height [m] and velocity [m/s] on the half-step grid
+    ``plant``, ``cars`` and ``streams`` are the kernel's typed bundles (see ``kernel.py``);
+    read them, and write only ``cars.command`` (the current [A] held over the next period).
+    Resetting a car costs O(1) for streamed roads (ISO 8608 by shaping filter): nothing of
+    the episode's length is drawn, stored or scanned, and with only such roads the memory is
+    O(n). Other roads are tabulated per car on the half-step grid, (n_samples, 2, n):
+    deterministic profiles once, at construction; a random road without a stream
+    (``ISO8608(method="harmonic")``, user roads) at every reset of its car.
     """
 
     def __init__(self, task: SuspensionTask, n: int, max_periods: int | None = None,
@@ -251,21 +271,56 @@ class Simulation:
             raise ValueError(f"the number of cars must be a positive int, got {n!r}")
         task.check_road_count(int(n))
         self.task = task
-        self.n = int(n)
+        self.n = n = int(n)
         self.max_periods = task.n_steps if max_periods is None else min(task.n_steps, int(max_periods))
-        self.state = task.model.initial_state(self.n)
-        self.command = np.zeros(self.n)
-        self.road = np.zeros((task.n_samples, 2, self.n))
-        self.step_index = np.zeros(self.n, dtype=np.int64)
-        self.signals = np.zeros((N_SIGNALS, self.n))
-        self.history = np.zeros((task.n_steps, self.n, N_RECORDED))
-        self.returns = np.zeros((1 + N_COSTS, self.n))
-        self.flags = np.zeros((2, self.n), dtype=np.bool_)
-        self.constants = task.model.constants(task.sim_dt, task.n_sub, self.max_periods, task.weights)
         self.parallel = bool(parallel)
-        self._all = np.ones(self.n, dtype=np.bool_)
-        self._synchronous = True  # every car at the same period
-        self._obs_width = len(task.observation)
+        self.plant = task.plant(self.max_periods)
+        k = len(task.observation)
+        self.cars = Cars(
+            state=task.model.initial_state(n), command=np.zeros(n),
+            active=np.ones(n, dtype=np.bool_), period=np.zeros(n, dtype=np.int64),
+            signals=np.zeros((N_SIGNALS, n)), returns=np.zeros((1 + N_COSTS, n)),
+            flags=np.zeros((2, n), dtype=np.bool_), observation=np.zeros((n, k), dtype=np.float32),
+            observation_index=task.observation_index)
+        self._half_step = 0.5 * task.sim_dt
+        self._tabulated: list[Road | None] = [None] * n  # the road in each car's table column
+        self.streams = Streams(
+            road_state=np.zeros((2, n)), road_coefficients=np.zeros((N_FILTER_COEFFS, n)),
+            road_key=np.zeros(n, dtype=np.uint64), road_table=np.zeros((1, 2, n)),
+            road_window=np.zeros((2 * task.n_sub + 1, 2, n)), scratch=np.zeros((4, n)),
+            wk_state=np.zeros((n, 2 * N_WK_SECTIONS)), totals=np.zeros((n, N_TOTALS)))
+        samples: dict[Road, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
+        for car in range(n):  # deterministic profiles: sampled once, at construction
+            road = task.road_for(car)
+            if not _streamed(road) and not road.is_random:
+                if road not in samples:
+                    samples[road] = self._samples(road.realise(None, task.duration))
+                self._tabulate(car, road, samples[road])
+        self._over = np.zeros(n, dtype=np.bool_)  # cars whose episode has ended
+        self._all_active = True
+
+    # ------------------------------------------------------------------ roads
+
+    def _samples(self, realisation: RoadRealisation) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Heights [m] and velocities [m/s] of a realisation on the episode's half-step grid."""
+        return realisation.sample(0.0, self._half_step, self.task.n_samples)
+
+    def _tabulate(self, car: int, road: Road | None,
+                  samples: tuple[NDArray[np.float64], NDArray[np.float64]] | None) -> None:
+        """Write ``samples`` of ``road`` into car ``car``'s table column (None: zeros); the
+        table grows to the episode's samples the first time a car needs it."""
+        table = self.streams.road_table
+        if samples is None:
+            if table.shape[0] > 1:
+                table[:, :, car] = 0.0
+        else:
+            if table.shape[0] == 1:
+                table = np.zeros((self.task.n_samples, 2, self.n))
+                self.streams = self.streams._replace(road_table=table)
+            table[:, 0, car], table[:, 1, car] = samples
+        self._tabulated[car] = road
+
+    # ------------------------------------------------------------------ episodes
 
     def reset_car(self, car: int, rng: np.random.Generator, road: Road | None = None) -> None:
         """Start car ``car`` at rest on a fresh realisation of its road drawn from ``rng``."""
@@ -274,90 +329,86 @@ class Simulation:
     def reset_cars(self, cars: NDArray[np.intp], rngs: Sequence[np.random.Generator],
                    road: Road | None = None) -> None:
         """Start ``cars`` at rest, each on a fresh realisation of its road (``road`` overrides
-        the task's) drawn from its generator in ``rngs`` (one per car, in order)."""
-        task = self.task
+        the task's for these cars) drawn from its generator in ``rngs`` (one per car, in order)."""
+        task, streams = self.task, self.streams
         cars = np.asarray(cars, dtype=np.intp)
-        block = np.empty((cars.size, 2, task.n_samples))  # car-major: contiguous writes
-        for k, (car, rng) in enumerate(zip(cars, rngs, strict=True)):
-            profile = task.road_for(int(car)) if road is None else road
-            realisation = profile.realise(rng, task.duration)
-            block[k, 0], block[k, 1] = realisation.sample(0.0, 0.5 * task.sim_dt, task.n_samples)
-        if cars.size == self.n and np.array_equal(cars, np.arange(self.n)):
-            self.road[...] = block.transpose(2, 1, 0)  # one transposing pass
-        else:
-            self.road[:, :, cars] = block.transpose(2, 1, 0)
-        start_height, start_velocity = block[:, 0, 0], block[:, 1, 0]
-        self.state[:, cars] = task.model.initial_state(cars.size, start_height)
-        self.command[cars] = 0.0
-        self.step_index[cars] = 0
-        self.returns[:, cars] = 0.0
-        self.flags[:, cars] = False
-        # (the history needs no clearing: an episode only reads the rows it has written)
-        row = task.model.signals(self.state[:, cars], start_height, start_velocity)
+        h = self._half_step
+        for car, rng in zip(cars.tolist(), rngs, strict=True):
+            profile = task.road_for(car) if road is None else road
+            if _streamed(profile):
+                key, height, velocity = profile.filter_start(rng)
+                streams.road_key[car] = key
+                streams.road_state[0, car], streams.road_state[1, car] = height, velocity
+                streams.road_coefficients[:, car] = profile.filter_coefficients(h)
+                if self._tabulated[car] is not None:
+                    self._tabulate(car, None, None)
+                continue
+            streams.road_key[car] = 0
+            streams.road_state[:, car] = 0.0
+            streams.road_coefficients[:, car] = 0.0
+            if profile.is_random:  # a new realisation in the car's column
+                self._tabulate(car, profile, self._samples(
+                    profile.realise(rng, task.duration, sample_interval=h)))
+            elif self._tabulated[car] != profile:
+                self._tabulate(car, profile, self._samples(profile.realise(None, task.duration)))
+            streams = self.streams  # the table may have grown
+        streams = self.streams
+        start_height = streams.road_table[0, 0, cars] + streams.road_state[0, cars]
+        start_velocity = streams.road_table[0, 1, cars] + streams.road_state[1, cars]
+        c = self.cars
+        c.state[:, cars] = task.model.initial_state(cars.size, start_height)
+        c.command[cars] = 0.0
+        c.period[cars] = 0
+        c.returns[:, cars] = 0.0
+        c.flags[:, cars] = False
+        streams.wk_state[cars] = 0.0
+        streams.totals[cars] = 0.0
+        self._over[cars] = False
+        row = task.model.signals(c.state[:, cars], start_height, start_velocity)
         for k, name in enumerate(SIGNAL_NAMES):
-            self.signals[k, cars] = row[name]
-        self._synchronous = self.n == 1 or bool(self.step_index.min() == self.step_index.max())
+            c.signals[k, cars] = row[name]
 
     def observation(self) -> NDArray[np.float32]:
         """(n, k) float32 observations of the current signals (a new array)."""
-        return self.signals[self.task.observation_index].T.astype(np.float32)
+        return self.cars.signals[self.task.observation_index].T.astype(np.float32)
 
     def advance(self, active: NDArray[np.bool_] | None = None) -> tuple[NDArray[np.float32], int]:
-        """One control period for every car (or those with ``active`` True), with
-        ``self.command`` held (set it first). Returns the new (n, k) float32 observations (a new
-        array; zeros for inactive cars) and how many cars' episodes ended (see ``flags``).
-        Raises if an active car's episode is already over."""
-        observation = np.empty((self.n, self._obs_width), dtype=np.float32)
-        index = self.step_index
-        if active is None and (self.n == 1 or self._synchronous):  # the usual case: one call
-            period = int(index[0])
-            if period >= self.task.n_steps:  # the road samples end with the episode
-                raise RuntimeError("the episode is over: reset before advancing")
-            if self.n == 1:
-                ended = advance_cars(self.state, self.command, self._all, self.road, period,
-                                     self.constants, self.signals, self.history,
-                                     self.task.observation_index, observation, self.returns,
-                                     self.flags, 0, 1)
-            else:
-                ended = advance_batch(self.state, self.command, self._all, self.road, period,
-                                      self.constants, self.signals, self.history,
-                                      self.task.observation_index, observation, self.returns,
-                                      self.flags, self.parallel)
-            index += 1
-            return observation, ended
-        # Some cars inactive, or cars at different periods: one kernel call per period.
-        mask = self._all if active is None else active
-        periods = index[mask]
-        if periods.size == 0:
-            groups = []
-        elif periods.min() == periods.max():
-            groups = [(int(periods[0]), mask)]
+        """One control period for every car (or those with ``active`` True), each at its own
+        period, in one kernel call, with ``cars.command`` held (set it first). Returns the new
+        (n, k) float32 observations (a new array; zeros for inactive cars) and how many cars'
+        episodes ended (see ``cars.flags``). Raises if an active car's episode is already over."""
+        c = self.cars
+        if active is None:
+            if not self._all_active:
+                c.active[:] = True
+                self._all_active = True
         else:
-            groups = [(int(p), mask & (index == p)) for p in np.unique(periods)]
-        if groups and groups[-1][0] >= self.task.n_steps:  # the road samples end with the episode
-            raise RuntimeError("a car had finished its episode: reset it before advancing")
-        if active is not None and not active.all():  # inactive cars report zeros
-            idle = ~active
-            observation[idle] = 0.0
-            self.returns[:, idle] = 0.0
-            self.flags[:, idle] = False
-        ended = 0
-        for period, cars in groups:
-            keep = self.signals.copy()
-            ended += advance_batch(
-                self.state, self.command, cars, self.road, period, self.constants, self.signals,
-                self.history, self.task.observation_index, observation, self.returns, self.flags,
-                self.parallel)
-            idle = ~cars  # the kernel rewrites some signal rows of every car: restore the others
-            self.signals[:, idle] = keep[:, idle]
-        index[mask] += 1
-        self._synchronous = bool(index.min() == index.max())
-        return observation, ended
+            c.active[:] = active
+            self._all_active = False
+        if self._over.any() and (self._over & c.active).any():
+            raise RuntimeError("a car's episode is over: reset it before advancing")
+        ended = advance(self.plant, c, self.streams, self.parallel)
+        if ended:
+            self._over |= c.flags[0] | c.flags[1]
+        return c.observation.copy(), ended
 
     @property
     def time(self) -> NDArray[np.float64]:
         """Simulated time of each car in its episode [s]."""
-        return self.step_index * self.task.control_dt
+        return self.cars.period * self.task.control_dt
+
+    # Views of the cars' arrays under their physical names (write only ``command``).
+    state = property(lambda self: self.cars.state, doc="(5, n) dynamics.STATE_NAMES")
+    command = property(lambda self: self.cars.command, doc="(n,) current held next period [A]")
+    signals = property(lambda self: self.cars.signals, doc="(N_SIGNALS, n) dynamics.SIGNAL_NAMES")
+    returns = property(lambda self: self.cars.returns, doc="(1 + N_COSTS, n) reward and terms")
+    flags = property(lambda self: self.cars.flags, doc="(2, n) terminated, truncated")
+    step_index = property(lambda self: self.cars.period, doc="(n,) periods done per car")
+
+
+def _streamed(road: Road) -> bool:
+    """True for roads the kernel generates on the fly (ISO 8608 by shaping filter)."""
+    return isinstance(road, ISO8608) and road.method == "filter"
 
 
 @njit(cache=True)

@@ -2,27 +2,21 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from gymnasium import logger, spaces
+from gymnasium import spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from .damper import Damper
-from .env import DEFAULT_MAX_EPISODE_STEPS
-from .env import _INFO_INDEX, INFO_SIGNALS, NON_FINITE_REWARD, REWARD_TERM_KEYS, observation_space_for
-from .episode import batch_episode_metrics
-from .params import QuarterCarParams
-from .roads import Road
-from .simulation import DEFAULT_OBSERVATION, Simulation, TaskDescription, make_task, check_commands
+from .env import observation_space_for
+from .simulation import Simulation, TaskDescription, check_commands, make_task
+from .step import INFO_SIGNALS, reset_values, step_batch, vector_info
 
 __all__ = ["MRQuarterCarVectorEnv"]
-
-_INFO_ROWS = np.array(_INFO_INDEX, dtype=np.intp)
 
 
 class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
@@ -55,8 +49,9 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
 
     ## Episode End
 
-    Truncation after ``duration`` (or ``max_episode_steps``, if shorter); termination on a
-    non-finite state. Autoreset: ``AutoresetMode.NEXT_STEP`` (default: the step after an end
+    Truncation after ``duration`` (or ``max_episode_steps``, if given and shorter); termination
+    on a non-finite state. Sub-envs may be at different periods (after a termination or a
+    partial reset): one kernel call steps them all. Autoreset: ``AutoresetMode.NEXT_STEP`` (default: the step after an end
     resets that sub-env and ignores its action, reward 0) or ``SAME_STEP`` (reset inside the
     ending step; its observation and info in ``final_obs`` / ``final_info``).
 
@@ -72,19 +67,14 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
 
     ## Version History
 
-    - v0: initial release.
+    - v0: initial release; second pass as the single env's (see there).
     """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, num_envs: int, *, max_episode_steps: int | None = None,
                  autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
-                 params: QuarterCarParams | None = None, damper: Damper | None = None,
-                 road: Road | str | Sequence[Road | str] | None = None, sim_dt: float = 0.001,
-                 control_dt: float = 0.005, duration: float = 10.0,
-                 observation: Sequence[str] = DEFAULT_OBSERVATION,
-                 reward_weights: Mapping[str, float] | None = None,
-                 render_mode: str | None = None, parallel: bool = False) -> None:
+                 render_mode: str | None = None, parallel: bool = False, **task: Any) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
         if render_mode is not None:
@@ -95,9 +85,9 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
             raise ValueError(f"autoreset_mode must be NEXT_STEP or SAME_STEP, got {autoreset_mode!r}") from error
         if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
             raise ValueError(f"autoreset_mode must be NEXT_STEP or SAME_STEP, got {mode!r}")
-        self.task = make_task(params=params, damper=damper, road=road, sim_dt=sim_dt,
-                              control_dt=control_dt, duration=duration, observation=observation,
-                              reward_weights=reward_weights)
+        if not isinstance(parallel, bool):
+            raise TypeError(f"parallel must be a bool, got {parallel!r}")
+        self.task = make_task(**task)
         self.num_envs = int(num_envs)
         self.task.check_road_count(self.num_envs)
         self.max_steps = self.task.n_steps
@@ -105,11 +95,6 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
             if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) \
                     or max_episode_steps < 1:
                 raise ValueError(f"max_episode_steps must be a positive int or None, got {max_episode_steps!r}")
-            if int(max_episode_steps) == DEFAULT_MAX_EPISODE_STEPS < self.max_steps:
-                logger.warn(f"max_episode_steps={max_episode_steps} (the registered value, which "
-                            f"gym.make_vec passes on) ends episodes before duration={duration} s "
-                            f"({self.max_steps} steps): pass max_episode_steps={self.max_steps} if "
-                            "that is not what you want")
             self.max_steps = min(self.max_steps, int(max_episode_steps))
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.autoreset_mode = mode
@@ -118,8 +103,6 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
         self.single_observation_space = observation_space_for(self.task)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        if not isinstance(parallel, bool):
-            raise TypeError(f"parallel must be a bool, got {parallel!r}")
         self._sim = Simulation(self.task, self.num_envs, self.max_steps, parallel=parallel)
         self._rngs = [seeding.np_random()[0] for _ in range(self.num_envs)]
         self._clipped = np.zeros(self.num_envs, dtype=np.int64)
@@ -154,14 +137,11 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
 
     def _signal_info(self) -> dict[str, Any]:
         """The INFO_SIGNALS and time of every sub-env (new arrays; masks all True)."""
-        values = self._sim.signals.take(_INFO_ROWS, axis=0)  # a new (5, n) array: rows are views
-        mask = self._every.copy()
+        values = reset_values(self._sim)
         info: dict[str, Any] = {}
-        for row, name in enumerate(INFO_SIGNALS):
+        for row, name in enumerate((*INFO_SIGNALS, "time")):
             info[name] = values[row]
-            info[f"_{name}"] = mask
-        info["time"] = self._sim.step_index * self.task.control_dt
-        info["_time"] = mask
+            info[f"_{name}"] = self._every.copy()
         return info
 
     def step(self, actions: NDArray[np.float32]) -> tuple[NDArray[np.float32], NDArray[np.float64],
@@ -170,40 +150,18 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
         if not self._started:
             raise RuntimeError("call reset() before step()")
         sim = self._sim
-        clipped = check_commands(actions, self.task.max_current, sim.command)
+        clipped = check_commands(actions, self.task.max_current, sim.cars.command)
         restart = self._autoreset       # NEXT_STEP: sub-envs that ended last step only reset
-        active = ~restart
         restarting = bool(restart.any())
+        active = ~restart if restarting else self._every
         if restarting:
             clipped &= active
-            sim.command[restart] = 0.0
+            sim.cars.command[restart] = 0.0
         self._clipped += clipped
         observation, ended = sim.advance(active if restarting else None)
-        returns = sim.returns.copy()
-        rewards = returns[0]
-        terminated, truncated = sim.flags.copy()
-        info = self._signal_info()
-        for k, key in enumerate(REWARD_TERM_KEYS, start=1):
-            info[key] = returns[k]
-            info[f"_{key}"] = active
-        info["action_clipped"] = clipped
-        info["_action_clipped"] = active
-        info["clipped_actions"] = self._clipped.copy()
-        info["_clipped_actions"] = active
-        done = terminated | truncated if ended else np.zeros(self.num_envs, dtype=np.bool_)
-        if ended:
-            if terminated.any():  # the penalty is its own term; the NaN terms become 0
-                rewards[terminated] = NON_FINITE_REWARD
-                returns[1:, terminated] = 0.0
-                info["reward_non_finite"] = np.where(terminated, NON_FINITE_REWARD, 0.0)
-                info["_reward_non_finite"] = terminated.copy()
-                observation[terminated] = np.nan_to_num(observation[terminated], nan=0.0,
-                                                        posinf=0.0, neginf=0.0)
-                info["non_finite_state"] = terminated.copy()
-                info["_non_finite_state"] = terminated.copy()
-            cars = np.flatnonzero(done)
-            info["episode_metrics"] = self._spread(batch_episode_metrics(sim, cars), cars)
-            info["_episode_metrics"] = done.copy()
+        batch = step_batch(sim, observation, ended)
+        info = vector_info(batch, active, clipped, self._clipped)
+        done = batch.terminated | batch.truncated if ended else None
         if self.autoreset_mode is AutoresetMode.SAME_STEP:
             restart, restarting = done, bool(ended)
             if ended:  # the ending step's info moves to final_info, masked to the ended envs
@@ -212,35 +170,18 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
                               for key, value in info.items()}
                 for key in ("episode_metrics", "_episode_metrics"):
                     info.pop(key, None)
-                info["final_obs"] = np.where(done[:, None], observation, 0.0).astype(np.float32)
+                info["final_obs"] = np.where(done[:, None], batch.observation, 0.0).astype(np.float32)
                 info["_final_obs"] = done.copy()
                 info["final_info"] = final_info
                 info["_final_info"] = done.copy()
         else:
-            self._autoreset = done
+            self._autoreset = done if ended else np.zeros(self.num_envs, dtype=np.bool_)
         if restarting:
             cars = np.flatnonzero(restart)
             self._reset_cars(cars)
-            observation[cars] = self._sim.observation()[cars]
-            for name, k in zip(INFO_SIGNALS, _INFO_INDEX):
-                info[name][cars] = sim.signals[k, cars]
-            info["time"][cars] = 0.0
-        return observation, rewards, terminated, truncated, info
-
-    def _spread(self, metrics: dict[str, Any], cars: NDArray[np.intp]) -> dict[str, Any]:
-        """Episode metrics of the cars that ended, as full-length arrays with masks."""
-        mask = np.zeros(self.num_envs, dtype=np.bool_)
-        mask[cars] = metrics["_valid"]
-        out: dict[str, Any] = {}
-        for key, values in metrics.items():
-            if key == "_valid":
-                continue
-            if key == "comfort_class":
-                full = np.full(self.num_envs, "", dtype=object)
-                full[cars] = values
-            else:
-                full = np.full(self.num_envs, np.nan)
-                full[cars] = values
-            out[key] = full
-            out[f"_{key}"] = mask
-        return out
+            observation = batch.observation
+            observation[cars] = sim.observation()[cars]
+            values = reset_values(sim)
+            for row, name in enumerate((*INFO_SIGNALS, "time")):
+                info[name][cars] = values[row, cars]
+        return batch.observation, batch.rewards, batch.terminated, batch.truncated, info
