@@ -1,10 +1,14 @@
-"""Throughput of MRQuarterCar-v0 against references measured in the same run.
+"""Throughput, reset cost and memory of MRQuarterCar-v0, as ratios measured in one run.
 
-Targets (issue 2), at sim_dt = control_dt = 1 ms with pre-generated actions:
-  * gym.make("MRQuarterCar-v0") steps/s >= 1.0 x gym.make("Pendulum-v1") steps/s;
-  * the native vector env at N = 1024: env-steps/s >= 100 x the single env's and >= 50 x a
-    SyncVectorEnv of 1024 single envs.
-Each figure is the best of ``--repeats`` timed runs (less noise from other processes).
+Targets, each a ratio against a reference timed in the same process:
+  * pure stepping at sim_dt = control_dt = 1 ms, pre-generated actions: the single env
+    >= 1.0 x gym.make("Pendulum-v1"); the native vector env at N = 1024 >= 100 x the single env;
+  * RL throughput at the registered defaults (5 ms control, 10 s episodes), whole episodes with
+    their (auto)resets: the vector env at N = 1024 >= 100 x the single env with its resets;
+  * a 1024-car reset <= 5 % of one default episode's stepping time;
+  * peak memory of a 1024-car vector env with duration = 100 s and 1 ms steps <= 200 MB
+    (tracemalloc: every numpy allocation of construction, reset and stepping).
+Timed figures are the best of ``--repeats`` runs (less noise from other processes).
 
     python -m benchmarks.speed [--steps 20000] [--num-envs 1024] [--repeats 3]
 """
@@ -13,15 +17,15 @@ from __future__ import annotations
 
 import argparse
 import time
-import warnings
+import tracemalloc
 from collections.abc import Callable, Sequence
 
 import gymnasium as gym
+import numpy as np
+
 import mr_suspension_env  # noqa: F401  (registers the env)
 
-FAST = {"sim_dt": 0.001, "control_dt": 0.001, "duration": 10.0, "max_episode_steps": 10_000}
-# FAST passes the matching max_episode_steps, so the env's TimeLimit warning does not apply.
-warnings.filterwarnings("ignore", message=".*registered with max_episode_steps.*")
+FAST = {"sim_dt": 0.001, "control_dt": 0.001, "duration": 10.0}
 
 
 def _best(run: Callable[[], float], repeats: int) -> float:
@@ -58,6 +62,39 @@ def vector_env_rate(make: Callable[[], gym.vector.VectorEnv], steps: int, seed: 
     return rate
 
 
+def reset_and_episode_times(n: int, repeats: int) -> tuple[float, float]:
+    """(seconds of one reset of n cars, seconds of stepping one default episode of n cars)."""
+    env = gym.make_vec("MRQuarterCar-v0", num_envs=n)
+    actions = np.ones((n, 1), np.float32)
+    env.reset(seed=0)
+    resets, episodes = [], []
+    for k in range(repeats):
+        start = time.perf_counter()
+        env.reset(seed=k + 1)
+        resets.append(time.perf_counter() - start)
+        start = time.perf_counter()
+        for _ in range(env.unwrapped.max_steps - 1):  # the last step would autoreset next step
+            env.step(actions)
+        episodes.append(time.perf_counter() - start)
+    env.close()
+    return min(resets), min(episodes)
+
+
+def peak_memory(n: int, duration: float = 100.0, steps: int = 200) -> float:
+    """Peak traced memory [bytes] of building, resetting and stepping a vector env of n cars
+    with 1 ms steps and ``duration`` [s]."""
+    tracemalloc.start()
+    env = gym.make_vec("MRQuarterCar-v0", num_envs=n, sim_dt=0.001, control_dt=0.001, duration=duration)
+    env.reset(seed=0)
+    actions = np.ones((n, 1), np.float32)
+    for _ in range(steps):
+        env.step(actions)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    env.close()
+    return float(peak)
+
+
 def main(argv: Sequence[str] | None = None) -> dict[str, float]:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=20_000, help="steps of each single-env run")
@@ -79,24 +116,30 @@ def main(argv: Sequence[str] | None = None) -> dict[str, float]:
     threaded = _best(lambda: vector_env_rate(
         lambda: gym.make_vec("MRQuarterCar-v0", num_envs=n, parallel=True, **FAST), args.vector_steps),
         args.repeats)
-    # whole 1 s episodes, so that the autoreset of all N cars (new road realisations) is counted
-    episodes = _best(lambda: vector_env_rate(
-        lambda: gym.make_vec("MRQuarterCar-v0", num_envs=n, **{**FAST, "duration": 1.0,
-                                                                "max_episode_steps": 1000}),
-        3000), 1)
     sync = _best(lambda: vector_env_rate(
         lambda: gym.make_vec("MRQuarterCar-v0", num_envs=n, vectorization_mode="sync", **FAST),
         max(args.vector_steps // 25, 4)), args.repeats)
+    # RL throughput at the registered defaults, whole episodes with their resets
+    single_rl = _best(lambda: single_env_rate(lambda: gym.make("MRQuarterCar-v0"), 3 * 2000), args.repeats)
+    vector_rl = _best(lambda: vector_env_rate(lambda: gym.make_vec("MRQuarterCar-v0", num_envs=n),
+                                              2 * 2000 + 1), 1)
+    reset, episode = reset_and_episode_times(n, args.repeats)
+    memory = peak_memory(n)
 
     figures = {"pendulum": pendulum, "single": single, "native_vector": native,
-               "native_vector_threaded": threaded, "native_vector_with_resets": episodes, "sync_vector": sync}
-    print(f"steps/s, best of {args.repeats} (sim_dt = control_dt = 1 ms, pre-generated actions)")
-    print(f"  gym.make('Pendulum-v1')                 {pendulum:14,.0f}")
-    print(f"  gym.make('MRQuarterCar-v0')             {single:14,.0f}   {single / pendulum:6.2f} x Pendulum   (target >= 1.0)")
-    print(f"  native vector env, N = {n:<5d}           {native:14,.0f}   {native / single:6.1f} x single     (target >= 100)")
-    print(f"  SyncVectorEnv of {n} single envs      {sync:14,.0f}   {native / sync:6.1f} x: native / sync (target >= 50)")
-    print(f"  native, parallel=True (threads)        {threaded:14,.0f}   {threaded / single:6.1f} x single")
-    print(f"  native, 1 s episodes incl. resets      {episodes:14,.0f}   {episodes / single:6.1f} x single")
+               "native_vector_threaded": threaded, "sync_vector": sync, "single_rl": single_rl,
+               "vector_rl": vector_rl, "reset_s": reset, "episode_s": episode, "peak_memory": memory}
+    print(f"best of {args.repeats}; pure stepping at sim_dt = control_dt = 1 ms, pre-generated actions")
+    print(f"  gym.make('Pendulum-v1')                 {pendulum:14,.0f} steps/s")
+    print(f"  gym.make('MRQuarterCar-v0')             {single:14,.0f} steps/s  {single / pendulum:6.2f} x Pendulum   (target >= 1.0)")
+    print(f"  native vector env, N = {n:<5d}           {native:14,.0f} steps/s  {native / single:6.1f} x single     (target >= 100)")
+    print(f"  SyncVectorEnv of {n} single envs      {sync:14,.0f} steps/s  {native / sync:6.1f} x: native / sync")
+    print(f"  native, parallel=True (threads)         {threaded:14,.0f} steps/s  {threaded / single:6.1f} x single")
+    print("RL throughput at the registered defaults (5 ms control, 10 s episodes, resets included)")
+    print(f"  single env with its resets              {single_rl:14,.0f} steps/s")
+    print(f"  native vector env, N = {n:<5d}, autoreset {vector_rl:14,.0f} steps/s  {vector_rl / single_rl:6.1f} x single     (target >= 100)")
+    print(f"  reset of {n} cars                     {reset * 1e3:11.2f} ms     {100 * reset / episode:6.2f} % of one episode's stepping ({episode:.3f} s; target <= 5 %)")
+    print(f"peak memory, {n} cars, duration 100 s, 1 ms steps: {memory / 1e6:8.1f} MB (target <= 200 MB)")
     return figures
 
 

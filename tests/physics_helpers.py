@@ -131,8 +131,8 @@ class FixedPeriodRoad(Road):
         self.base = base
         self.period = period
 
-    def realise(self, rng, duration):
-        return self.base.realise(rng, self.period)
+    def realise(self, rng, duration, sample_interval=None):
+        return self.base.realise(rng, self.period, sample_interval=sample_interval)
 
 
 def run(sim: Simulation, commands=None, rows: Sequence[int] | None = None) -> np.ndarray:

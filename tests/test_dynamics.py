@@ -11,8 +11,7 @@ import pytest
 from scipy.integrate import quad, simpson, solve_ivp
 
 from mr_suspension_env.damper import LinearDamper, PolynomialMRDamper
-from mr_suspension_env.dynamics import (RECORDED_SIGNALS, SIGNAL_INDEX, SIGNAL_NAMES, STATE_NAMES,
-                                        QuarterCarModel)
+from mr_suspension_env.dynamics import SIGNAL_INDEX, SIGNAL_NAMES, STATE_NAMES, QuarterCarModel
 from mr_suspension_env.params import QuarterCarParams
 from mr_suspension_env.roads import ISO8608, Bump, Sine
 from mr_suspension_env.simulation import Simulation, SuspensionTask
@@ -31,6 +30,11 @@ def make_sim(n: int = 1, seed: int = 0, **task_kwargs) -> Simulation:
     for car in range(n):
         sim.reset_car(car, rng)
     return sim
+
+
+def road_samples(sim: Simulation, car: int) -> np.ndarray:
+    """(n_samples, 2) heights and velocities of a tabulated road car on the half-step grid."""
+    return sim.streams.road_table[:, :, car]
 
 
 def slowest_time_constant(p: QuarterCarParams, c: float) -> float:
@@ -94,7 +98,9 @@ def test_invariant_point_is_independent_of_damping(c: float) -> None:
 
 # ============================================================================ 2. ISO 8608 road, linear damper
 
-ISO_ROAD = ISO8608("C", speed=20.0)
+# The harmonic realisation: its exact PSD on a grid makes the expectations below exact; the
+# shaping-filter road (the default) is tested in its own section.
+ISO_ROAD = ISO8608("C", speed=20.0, method="harmonic")
 ISO_C = 1500.0
 # ISO 8608:2016 as in docs/physics.md (typed, not read from the roads module): class C geometric mean,
 # n0 = 0.1 cycles/m, waviness 2, generated band 0.011-2.83 cycles/m, at 20 m/s.
@@ -196,13 +202,13 @@ def test_iso_road_monte_carlo_rms_matches_band_limited_expectation() -> None:
     n, duration, skip = 128, 30.0, 6.0
     assert skip > 8 * slowest_time_constant(TABLE1, ISO_C)  # transient energy < e^-16
     sim = make_sim(n, seed=1, damper=LinearDamper(ISO_C), road=ISO_ROAD, duration=duration)
-    for _ in range(sim.task.n_steps):
-        sim.advance()
+    names = ("body_acc", "deflection")
+    out = run(sim, rows=[S[name] for name in names])  # (steps, rows, n) after every period
     window = end_times(sim) > skip
-    history = sim.history[window]  # (steps, n, RECORDED_SIGNALS)
+    history = out[window]
     length = duration - skip
     for name in ("body_acc", "deflection"):
-        per_car = np.mean(history[:, :, RECORDED_SIGNALS.index(name)] ** 2, axis=0)  # mean square of each car
+        per_car = np.mean(history[:, names.index(name), :] ** 2, axis=0)  # mean square of each car
         expected = harmonic_variance(name, duration)  # = band_limited_variance to 3e-5
         rms_ratio = math.sqrt(per_car.mean() / expected)
         # Standard error of the pooled RMS: half the relative SE of the mean square, from the
@@ -229,8 +235,9 @@ def test_rk4_matches_dop853_on_iso_road_with_mr_damper() -> None:
     task, model = sim.task, sim.task.model
     road = ISO_ROAD.realise(np.random.default_rng(seed), duration)  # the same realisation
     grid = np.arange(task.n_samples) * task.sim_dt / 2
-    np.testing.assert_allclose(sim.road[:, 0, 0], road.height(grid), rtol=0, atol=1e-13)
-    np.testing.assert_allclose(sim.road[:, 1, 0], road.velocity(grid), rtol=0, atol=1e-11)
+    table = road_samples(sim, 0)
+    np.testing.assert_allclose(table[:, 0], road.height(grid), rtol=0, atol=1e-13)
+    np.testing.assert_allclose(table[:, 1], road.velocity(grid), rtol=0, atol=1e-11)
     commands = np.random.default_rng(99).uniform(0.0, 3.0, task.n_steps)  # held per period
 
     out = run(sim, commands, rows=[S["body_acc"], S["deflection_rate"]])
@@ -316,7 +323,8 @@ def test_simulation_signals_agree_with_model_signals() -> None:
     commands = np.random.default_rng(0).uniform(0.0, 3.0, (sim.task.n_steps, 3))
     run(sim, commands)
     j = 2 * sim.task.n_sub * sim.task.n_steps  # last road sample: end of the episode
-    want = sim.task.model.signals(sim.state, sim.road[j, 0], sim.road[j, 1])
+    road = np.stack([road_samples(sim, car)[j] for car in range(3)], axis=1)
+    want = sim.task.model.signals(sim.state, road[0], road[1])
     for k, name in enumerate(SIGNAL_NAMES):
         scale = max(1.0, np.abs(want[name]).max())
         np.testing.assert_allclose(sim.signals[k], want[name], rtol=0, atol=1e-12 * scale, err_msg=name)

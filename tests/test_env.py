@@ -13,7 +13,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import mr_suspension_env
-from mr_suspension_env import ISO8608, LinearDamper, PolynomialMRDamper, QuarterCarParams, Sine
+from mr_suspension_env import ISO8608, LinearDamper, PolynomialMRDamper, QuarterCarParams, Sine, Step
 from mr_suspension_env.env import INFO_SIGNALS, NON_FINITE_REWARD, REWARD_TERM_KEYS, MRQuarterCarEnv
 from mr_suspension_env.render import FRAME_SHAPE
 from mr_suspension_env.simulation import DEFAULT_OBSERVATION, OBSERVABLE_SIGNALS
@@ -42,11 +42,13 @@ def test_make_without_prior_import_in_a_fresh_interpreter() -> None:
 
 def test_registration() -> None:
     spec = gym.spec("MRQuarterCar-v0")
-    assert spec.max_episode_steps == mr_suspension_env.DEFAULT_MAX_EPISODE_STEPS == 2000
+    assert spec.max_episode_steps is None  # no TimeLimit: the env truncates itself at duration
     assert spec.vector_entry_point == "mr_suspension_env.vector_env:MRQuarterCarVectorEnv"
     env = gym.make("MRQuarterCar-v0")
     assert isinstance(env.unwrapped, MRQuarterCarEnv)
-    assert env.unwrapped.max_steps == 2000  # 10 s / 5 ms, matching the TimeLimit
+    assert env.unwrapped.max_steps == 2000  # 10 s / 5 ms
+    assert env.spec.max_episode_steps == 2000  # what tools read from the spec
+    assert not any(w.name == "TimeLimit" for w in env.spec.additional_wrappers)
 
 
 def test_gymnasium_check_env_with_render() -> None:
@@ -157,9 +159,10 @@ def test_new_road_realisation_on_every_reset() -> None:
 
 
 def test_truncation_at_duration_and_episode_metrics() -> None:
-    env = MRQuarterCarEnv(duration=1.0)
-    _, rewards, infos = rollout(env, np.zeros((1000, 1), np.float32), seed=0)
-    assert len(rewards) == 200  # 1 s at 5 ms
+    # control_dt = sim_dt: the infos are the physics-rate samples the metrics accumulate
+    env = MRQuarterCarEnv(duration=1.0, control_dt=0.001)
+    _, rewards, infos = rollout(env, np.zeros((2000, 1), np.float32), seed=0)
+    assert len(rewards) == 1000  # 1 s at 1 ms
     assert infos[-1]["time"] == pytest.approx(1.0)
     metrics = infos[-1]["episode_metrics"]
     acc = np.array([info["body_acc"] for info in infos])
@@ -171,8 +174,10 @@ def test_truncation_at_duration_and_episode_metrics() -> None:
 
 
 def test_termination_only_on_non_finite_state() -> None:
-    # RK4 is unstable for the wheel hop (about 72 rad/s) at a 50 ms step: the state blows up.
-    env = MRQuarterCarEnv(sim_dt=0.05, control_dt=0.05, duration=50.0, damper=LinearDamper(10.0))
+    # The raw sixth-order damper fit (no linear continuation) on a 1 m step: the deflection
+    # rate leaves the fitted range, the force grows like v^6 and the state overflows.
+    env = MRQuarterCarEnv(damper=PolynomialMRDamper(extrapolation="polynomial"),
+                          road=Step(height=1.0, time=0.01), duration=2.0)
     env.reset(seed=0)
     for _ in range(1000):
         obs, reward, terminated, truncated, info = env.step(np.zeros(1, np.float32))
@@ -285,13 +290,56 @@ def test_params_reach_the_plant() -> None:
     assert not np.allclose(light, heavy)
 
 
-def test_make_helper_matches_time_limit() -> None:
-    env = mr_suspension_env.make(control_dt=0.001, duration=2.0)
-    env.reset(seed=0)
+def episode_length(env, **reset) -> tuple[int, dict]:
+    """Steps until the episode ends, and the last info."""
+    env.reset(seed=0, **reset)
     steps = 0
     while True:
         steps += 1
-        *_, terminated, truncated, _ = env.step(np.zeros(1, np.float32))
+        *_, terminated, truncated, info = env.step(np.zeros(1, np.float32))
         if terminated or truncated:
-            break
-    assert steps == 2000
+            return steps, info
+
+
+def test_duration_is_the_one_episode_length(recwarn) -> None:
+    from gymnasium.wrappers import RecordEpisodeStatistics
+
+    env = gym.make("MRQuarterCar-v0", duration=30.0)
+    assert env.spec.max_episode_steps == 6000
+    steps, info = episode_length(env)
+    assert steps == 6000 and info["time"] == pytest.approx(30.0)
+    assert info["episode_metrics"]["duration"] == pytest.approx(30.0)  # the env saw the end
+    env = RecordEpisodeStatistics(gym.make("MRQuarterCar-v0", duration=30.0, control_dt=0.01))
+    steps, info = episode_length(env)
+    assert steps == 3000 and info["episode"]["l"] == 3000
+    assert mr_suspension_env.make(control_dt=0.001, duration=2.0).spec.max_episode_steps == 2000
+    assert episode_length(mr_suspension_env.make(control_dt=0.001, duration=2.0))[0] == 2000
+    # a spec round trip (as tools that re-create envs do) keeps the length
+    again = gym.make(gym.make("MRQuarterCar-v0", duration=3.0).spec)
+    assert again.spec.max_episode_steps == 600 and episode_length(again)[0] == 600
+    assert not [w for w in recwarn if "max_episode_steps" in str(w.message)]
+
+
+def test_duration_through_monitor() -> None:
+    monitor = pytest.importorskip("stable_baselines3.common.monitor")
+    env = monitor.Monitor(gym.make("MRQuarterCar-v0", duration=30.0))
+    steps, info = episode_length(env)
+    assert steps == 6000 and info["episode"]["l"] == 6000
+    assert env.get_episode_lengths() == [6000]
+
+
+def test_render_fps_is_the_control_rate() -> None:
+    assert gym.make("MRQuarterCar-v0").metadata["render_fps"] == 200
+    assert MRQuarterCarEnv(control_dt=0.01).metadata["render_fps"] == 100
+
+
+def test_sim_dt_beyond_the_rk4_stability_limit_is_refused() -> None:
+    from mr_suspension_env.stability import max_stable_sim_dt
+    from mr_suspension_env.dynamics import QuarterCarModel
+
+    limit = max_stable_sim_dt(QuarterCarModel())
+    with pytest.raises(ValueError, match="stability limit"):
+        MRQuarterCarEnv(sim_dt=0.05, control_dt=0.05)
+    with pytest.raises(ValueError, match="stability limit"):
+        MRQuarterCarEnv(sim_dt=1.001 * limit, control_dt=1.001 * limit, duration=200 * 1.001 * limit)
+    MRQuarterCarEnv(sim_dt=0.999 * limit, control_dt=0.999 * limit, duration=200 * 0.999 * limit)

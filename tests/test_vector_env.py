@@ -9,7 +9,7 @@ from gymnasium.vector import AutoresetMode
 
 import mr_suspension_env  # noqa: F401
 from mr_suspension_env import ISO8608, PolynomialMRDamper, Sine
-from mr_suspension_env.dynamics import PARALLEL_THRESHOLD
+from mr_suspension_env.kernel import PARALLEL_THRESHOLD
 from mr_suspension_env.env import INFO_SIGNALS, REWARD_TERM_KEYS, MRQuarterCarEnv
 from mr_suspension_env.vector_env import MRQuarterCarVectorEnv
 
