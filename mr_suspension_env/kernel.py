@@ -20,11 +20,13 @@ stored; ``episode.py`` turns them into metrics.
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
 import llvmlite.binding as llvm
 import numpy as np
-from numba import njit, prange
+from numba import njit
 from numpy.typing import NDArray
 
 from .dynamics import N_COSTS, Physics, _forces, _rk4_step, _store_force_signals, _store_state_signals
@@ -63,7 +65,7 @@ N_TOTALS = len(TOTAL_NAMES)
 N_WK_SECTIONS = 4  # Wk = four biquads; two states each (transposed direct form II)
 
 PARALLEL_THRESHOLD = 256  # cars; below it the serial build is faster
-BLOCK = 128               # cars per block (one thread's share at a time)
+BLOCK = 128               # least cars per thread
 
 
 class Plant(NamedTuple):
@@ -146,7 +148,7 @@ def _weighted(sections: NDArray[np.float64], wk: NDArray[np.float64], i: int, x:
     return _biquad(sections, 3, wk, i, x, on)
 
 
-@njit(cache=True, fastmath={"contract"}, error_model="numpy")
+@njit(cache=True, nogil=True, fastmath={"contract"}, error_model="numpy")
 def advance_block(plant: Plant, cars: Cars, streams: Streams, lo: int, hi: int) -> int:
     """Advance the active cars lo <= i < hi by one control period each: ``substeps`` RK4 steps
     with the command held, the road streams, the reward terms (averaged over the steps) and the
@@ -282,24 +284,27 @@ def advance_block(plant: Plant, cars: Cars, streams: Streams, lo: int, hi: int) 
     return ended
 
 
-@njit(cache=True, parallel=True)
-def _advance_parallel(plant: Plant, cars: Cars, streams: Streams) -> int:
-    """``advance_block`` over all cars, blocks of BLOCK cars shared among numba's threads."""
-    n = cars.state.shape[1]
-    n_blocks = (n + BLOCK - 1) // BLOCK
-    ended = 0
-    for block in prange(n_blocks):
-        lo = block * BLOCK
-        hi = lo + BLOCK if lo + BLOCK < n else n
-        ended += advance_block(plant, cars, streams, lo, hi)
-    return ended
+_POOL: ThreadPoolExecutor | None = None
+
+
+def _pool() -> ThreadPoolExecutor:
+    global _POOL
+    if _POOL is None:
+        _POOL = ThreadPoolExecutor(max_workers=os.cpu_count() or 1,
+                                   thread_name_prefix="mr-suspension-kernel")
+    return _POOL
 
 
 def advance(plant: Plant, cars: Cars, streams: Streams, parallel: bool = False) -> int:
     """One control period for every active car; returns how many episodes ended. With
-    ``parallel`` and at least PARALLEL_THRESHOLD cars, blocks of cars go to numba's threads:
-    faster on an idle machine, much slower when other processes compete for the cores."""
+    ``parallel`` and at least PARALLEL_THRESHOLD cars, one block of cars per core runs on a
+    thread of its own (the kernel releases the GIL; blocks write disjoint columns): faster on
+    an idle machine, much slower when other processes compete for the cores."""
     n = cars.state.shape[1]
     if parallel and n >= PARALLEL_THRESHOLD:
-        return _advance_parallel(plant, cars, streams)
+        workers = min(os.cpu_count() or 1, n // BLOCK) or 1
+        edges = np.linspace(0, n, workers + 1).astype(int).tolist()
+        jobs = [_pool().submit(advance_block, plant, cars, streams, lo, hi)
+                for lo, hi in zip(edges[:-1], edges[1:])]
+        return sum(job.result() for job in jobs)
     return advance_block(plant, cars, streams, 0, n)

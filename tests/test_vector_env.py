@@ -25,12 +25,12 @@ def test_make_vec_returns_the_native_vector_env() -> None:
     assert env.unwrapped.max_steps == 2000
 
 
-@pytest.mark.parametrize("num_envs", [3, PARALLEL_THRESHOLD + 5])  # serial and threaded kernels
-def test_sub_env_i_reproduces_the_single_env_seeded_s_plus_i(num_envs: int) -> None:
+@pytest.mark.parametrize("num_envs, parallel", [(3, False), (PARALLEL_THRESHOLD + 5, True)])
+def test_sub_env_i_reproduces_the_single_env_seeded_s_plus_i(num_envs: int, parallel: bool) -> None:
     seed, steps = 100, 60
     rng = np.random.default_rng(0)
     actions = rng.uniform(-0.5, 3.5, (steps, num_envs, 1)).astype(np.float32)  # some clipped
-    vec = MRQuarterCarVectorEnv(num_envs, **KWARGS)
+    vec = MRQuarterCarVectorEnv(num_envs, parallel=parallel, **KWARGS)
     vec_obs, _ = vec.reset(seed=seed)
     history = [vec_obs]
     rewards, infos = [], []
