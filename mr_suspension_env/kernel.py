@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 import os
 from concurrent.futures import ThreadPoolExecutor
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import llvmlite.binding as llvm
 import numpy as np
@@ -295,16 +295,33 @@ def _pool() -> ThreadPoolExecutor:
     return _POOL
 
 
-def advance(plant: Plant, cars: Cars, streams: Streams, parallel: bool = False) -> int:
+def advance(plant: Plant, cars: Cars, streams: Streams, parallel: bool = False,
+            block: Callable[..., int] | None = None) -> int:
     """One control period for every active car; returns how many episodes ended. With
     ``parallel`` and at least PARALLEL_THRESHOLD cars, one block of cars per core runs on a
     thread of its own (the kernel releases the GIL; blocks write disjoint columns): faster on
-    an idle machine, much slower when other processes compete for the cores."""
+    an idle machine, much slower when other processes compete for the cores. ``block``: the
+    ``compiled_block`` of these bundles, if the caller keeps it (their types never change)."""
     n = cars.state.shape[1]
+    block = compiled_block(plant, cars, streams) if block is None else block
     if parallel and n >= PARALLEL_THRESHOLD:
         workers = min(os.cpu_count() or 1, n // BLOCK) or 1
         edges = np.linspace(0, n, workers + 1).astype(int).tolist()
-        jobs = [_pool().submit(advance_block, plant, cars, streams, lo, hi)
+        jobs = [_pool().submit(block, plant, cars, streams, lo, hi)
                 for lo, hi in zip(edges[:-1], edges[1:])]
         return sum(job.result() for job in jobs)
-    return advance_block(plant, cars, streams, 0, n)
+    return block(plant, cars, streams, 0, n)
+
+
+def compiled_block(plant: Plant, cars: Cars, streams: Streams) -> Callable[..., int]:
+    """The compiled ``advance_block`` for these bundles' types: calling it skips numba's
+    type resolution of the named tuples, several microseconds a call (the single env's step)."""
+    signature = tuple(advance_block.typeof_pyval(value) for value in (plant, cars, streams, 0, 0))
+    entry = _ENTRIES.get(signature)
+    if entry is None:
+        advance_block.compile(signature)
+        entry = _ENTRIES[signature] = advance_block.overloads[signature].entry_point
+    return entry
+
+
+_ENTRIES: dict[tuple, Callable[..., int]] = {}

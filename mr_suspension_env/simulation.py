@@ -10,7 +10,7 @@ No gymnasium import here: the physics and the task are testable without it.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from .damper import Damper, PolynomialMRDamper
 from .dynamics import (COST_NAMES, N_COSTS, N_SIGNALS, SIGNAL_INDEX, SIGNAL_NAMES,
                        QuarterCarModel, physics_substeps)
-from .kernel import N_TOTALS, N_WK_SECTIONS, Cars, Plant, Streams, advance
+from .kernel import N_TOTALS, N_WK_SECTIONS, Cars, Plant, Streams, advance, compiled_block
 from .metrics import wk_bilinear_sos
 from .road_filter import N_FILTER_COEFFS
 from .params import QuarterCarParams, check_nonnegative, check_positive
@@ -297,7 +297,14 @@ class Simulation:
                     samples[road] = self._samples(road.realise(None, task.duration))
                 self._tabulate(car, road, samples[road])
         self._over = np.zeros(n, dtype=np.bool_)  # cars whose episode has ended
+        self._n_over = 0
+        self._block: Callable[..., int] | None = None  # the compiled kernel for these bundles
         self._all_active = True
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_block"] = None  # a compiled entry point: looked up again after unpickling
+        return state
 
     # ------------------------------------------------------------------ roads
 
@@ -364,6 +371,7 @@ class Simulation:
         streams.wk_state[cars] = 0.0
         streams.totals[cars] = 0.0
         self._over[cars] = False
+        self._n_over = int(np.count_nonzero(self._over))
         row = task.model.signals(c.state[:, cars], start_height, start_velocity)
         for k, name in enumerate(SIGNAL_NAMES):
             c.signals[k, cars] = row[name]
@@ -385,11 +393,14 @@ class Simulation:
         else:
             c.active[:] = active
             self._all_active = False
-        if self._over.any() and (self._over & c.active).any():
+        if self._n_over and (self._over & c.active).any():
             raise RuntimeError("a car's episode is over: reset it before advancing")
-        ended = advance(self.plant, c, self.streams, self.parallel)
+        if self._block is None:
+            self._block = compiled_block(self.plant, c, self.streams)
+        ended = advance(self.plant, c, self.streams, self.parallel, self._block)
         if ended:
             self._over |= c.flags[0] | c.flags[1]
+            self._n_over = int(np.count_nonzero(self._over))
         return c.observation.copy(), ended
 
     @property
