@@ -56,9 +56,11 @@ TABLE2_B: tuple[float, ...] = (11.6, 1228.5, -56.0, -970.5, 52.2, 254.3, -16.9)
 
 N_COEFFS = 7  # polynomial degree 6
 # Layout of the packed damper table passed to the compiled kernels:
-# [a_0..a_6, b_0..b_6, v_fit]  (v_fit = inf: the raw polynomial everywhere)
+# [a_0..a_6, b_0..b_6, v_fit, dA/dv(+v_fit), dA/dv(-v_fit), dB/dv(+v_fit), dB/dv(-v_fit)]
+# (v_fit = inf: the raw polynomial everywhere, and the edge slopes 0: nothing continues)
 _V_FIT = 2 * N_COEFFS
-TABLE_SIZE = 2 * N_COEFFS + 1
+_A_SLOPE_HI, _A_SLOPE_LO, _B_SLOPE_HI, _B_SLOPE_LO = range(_V_FIT + 1, _V_FIT + 5)
+TABLE_SIZE = 2 * N_COEFFS + 5
 
 
 @njit(cache=True, inline="always")
@@ -88,9 +90,35 @@ def damper_parts(v: float, table: NDArray[np.float64]) -> tuple[float, float, fl
 
 @njit(cache=True, inline="always")
 def damper_force(v: float, current: float, table: NDArray[np.float64]) -> float:
-    """F(v, I) [N], eq. (3)."""
-    a_val, b_val, _, _ = damper_parts(v, table)
-    return a_val + current * b_val
+    """F(v, I) [N], eq. (3), continued linearly beyond +-v_fit: ``damper_parts``' force with
+    the continuation's slopes read from the table (constants), so the dynamics evaluate two
+    polynomials instead of four."""
+    v_fit = table[_V_FIT]
+    edge = v if v < v_fit else v_fit          # clamp to [-v_fit, v_fit]
+    edge = edge if edge > -v_fit else -v_fit
+    beyond = v - edge                         # 0 inside the fitted range
+    high = v > 0.0
+    e2 = edge * edge
+    e4 = e2 * e2
+    a_val = ((table[0] + table[1] * edge) + e2 * (table[2] + table[3] * edge)
+             + e4 * ((table[4] + table[5] * edge) + e2 * table[6]))
+    b_val = ((table[7] + table[8] * edge) + e2 * (table[9] + table[10] * edge)
+             + e4 * ((table[11] + table[12] * edge) + e2 * table[13]))
+    a_slope = table[_A_SLOPE_HI] if high else table[_A_SLOPE_LO]
+    b_slope = table[_B_SLOPE_HI] if high else table[_B_SLOPE_LO]
+    return (a_val + a_slope * beyond) + current * (b_val + b_slope * beyond)
+
+
+def _with_edge_slopes(head: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The packed table from [a_0..a_6, b_0..b_6, v_fit]: appends the edge slopes."""
+    table = np.concatenate([head, np.zeros(4)])
+    v_fit = head[_V_FIT]
+    if math.isfinite(v_fit):
+        for index, edge in ((_A_SLOPE_HI, v_fit), (_A_SLOPE_LO, -v_fit)):
+            _, _, a_slope, b_slope = damper_parts(edge, table)
+            table[index] = a_slope
+            table[index + 2] = b_slope
+    return table
 
 
 @njit(cache=True)
@@ -140,7 +168,7 @@ class Damper(abc.ABC):
     @property
     @abc.abstractmethod
     def table(self) -> NDArray[np.float64]:
-        """Packed coefficients [a_0..a_6, b_0..b_6, v_fit] for the compiled kernels (read-only)."""
+        """Packed coefficients for the compiled kernels (read-only; layout above TABLE_SIZE)."""
 
     def _evaluate(self, v: ArrayLike, current: ArrayLike):
         v_arr, i_arr = np.broadcast_arrays(_as_float_array("v", v), _as_float_array("current", current))
@@ -229,7 +257,7 @@ class PolynomialMRDamper(Damper):
     @cached_property
     def table(self) -> NDArray[np.float64]:
         v_fit = math.inf if self.extrapolation == "polynomial" else self.v_fit
-        return _read_only(np.array(self.a + self.b + (v_fit,), dtype=np.float64))
+        return _read_only(_with_edge_slopes(np.array(self.a + self.b + (v_fit,), dtype=np.float64)))
 
 
 @dataclass(frozen=True)

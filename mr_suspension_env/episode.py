@@ -39,7 +39,7 @@ def episode_metrics(sim: Simulation, cars: NDArray[np.intp]) -> dict[str, Any]:
 
 def _metrics(sim: Simulation, cars: NDArray[np.intp]) -> dict[str, Any]:
     task = sim.task
-    totals = sim.streams.totals[cars].T
+    totals = sim.streams.totals[:, cars]
     samples = sim.cars.period[cars] * task.n_sub
     valid = (sim.cars.period[cars] >= 2) & np.all(np.isfinite(totals), axis=0)
     count = np.where(valid, samples, 1).astype(np.float64)

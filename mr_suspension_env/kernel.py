@@ -39,7 +39,7 @@ __all__ = ["Plant", "Cars", "Streams", "TOTAL_NAMES", "N_TOTALS", "N_WK_SECTIONS
 # (128) is too small for it and leaves the loop scalar. Raising it changes no result.
 llvm.set_option("", "-vectorize-memory-check-threshold=1024")
 
-#: Episode totals accumulated every physics step (columns of ``Streams.totals``).
+#: Episode totals accumulated every physics step (rows of ``Streams.totals``).
 TOTAL_NAMES: tuple[str, ...] = (
     "acc_sq",          # sum z_s''^2 [m^2/s^4]
     "acc_w_sq",        # sum a_w^2, a_w the Wk-weighted z_s'' [m^2/s^4]
@@ -107,8 +107,8 @@ class Streams(NamedTuple):
     road_table: NDArray[np.float64]    # (rows, 2, n) tabulated heights and velocities
     road_window: NDArray[np.float64]   # (2 substeps + 1, 2, n) the table over the coming period
     scratch: NDArray[np.float64]       # (4, n) body_acc, tire force, deflection, current of a step
-    wk_state: NDArray[np.float64]      # (n, 2 N_WK_SECTIONS) Wk filter states (car-major)
-    totals: NDArray[np.float64]        # (n, N_TOTALS) episode totals, TOTAL_NAMES (car-major)
+    wk_state: NDArray[np.float64]      # (2 N_WK_SECTIONS, n) Wk filter states
+    totals: NDArray[np.float64]        # (N_TOTALS, n) episode totals, TOTAL_NAMES
 
 
 @njit(cache=True)
@@ -127,25 +127,97 @@ def _fill_window(table: NDArray[np.float64], window: NDArray[np.float64],
 
 
 @njit(cache=True, inline="always")
-def _biquad(sections: NDArray[np.float64], k: int, wk: NDArray[np.float64], i: int, x: float,
-            on: bool) -> float:
+def _biquad(sections: NDArray[np.float64], k: int, wk: NDArray[np.float64], i: int,
+            x: float) -> float:
     """Sample x through Wk section k (transposed direct form II), its states those of car i."""
-    s1, s2 = wk[i, 2 * k], wk[i, 2 * k + 1]
+    s1, s2 = wk[2 * k, i], wk[2 * k + 1, i]
     y = sections[k, 0] * x + s1
-    wk[i, 2 * k] = sections[k, 1] * x - sections[k, 4] * y + s2 if on else s1
-    wk[i, 2 * k + 1] = sections[k, 2] * x - sections[k, 5] * y if on else s2
+    wk[2 * k, i] = sections[k, 1] * x - sections[k, 4] * y + s2
+    wk[2 * k + 1, i] = sections[k, 2] * x - sections[k, 5] * y
     return y
 
 
+# The totals loops update every car of the block without selects (a select per state keeps
+# LLVM from vectorising them); ``advance_block`` puts idle cars' totals back afterwards.
+
 @njit(cache=True, inline="always")
-def _weighted(sections: NDArray[np.float64], wk: NDArray[np.float64], i: int, x: float,
-              on: bool) -> float:
-    """One sample through the N_WK_SECTIONS = 4 Wk sections (written out: a loop here keeps
-    LLVM from vectorising the loop over cars)."""
-    x = _biquad(sections, 0, wk, i, x, on)
-    x = _biquad(sections, 1, wk, i, x, on)
-    x = _biquad(sections, 2, wk, i, x, on)
-    return _biquad(sections, 3, wk, i, x, on)
+def _comfort_totals(sections: NDArray[np.float64], wk: NDArray[np.float64],
+                    totals: NDArray[np.float64], scratch: NDArray[np.float64],
+                    first: np.uint64, last: np.uint64) -> None:
+    """Body acceleration (scratch row 0) through Wk (four sections, written out: a loop over
+    them keeps LLVM from vectorising over the cars); its squares, fourth powers and peak."""
+    for i in range(first, last):
+        body_acc = scratch[0, i]
+        acc_w = _biquad(sections, 0, wk, i, body_acc)
+        acc_w = _biquad(sections, 1, wk, i, acc_w)
+        acc_w = _biquad(sections, 2, wk, i, acc_w)
+        acc_w = _biquad(sections, 3, wk, i, acc_w)
+        acc_w_sq = acc_w * acc_w
+        totals[T_ACC_SQ, i] += body_acc * body_acc
+        totals[T_ACC_W_SQ, i] += acc_w_sq
+        totals[T_ACC_W_4, i] += acc_w_sq * acc_w_sq
+        totals[T_ACC_PEAK, i] = max(totals[T_ACC_PEAK, i], abs(body_acc))
+
+
+@njit(cache=True, inline="always")
+def _road_totals(totals: NDArray[np.float64], scratch: NDArray[np.float64], stroke: float,
+                 static_load: float, first: np.uint64, last: np.uint64) -> None:
+    """Tire force (scratch row 1) and deflection (row 2): sums, squares, lift-off, peak and
+    entries into the stroke."""
+    for i in range(first, last):
+        f_tire, deflection = scratch[1, i], scratch[2, i]
+        abs_defl = abs(deflection)
+        outside = 1.0 if abs_defl >= stroke else 0.0
+        totals[T_TIRE, i] += f_tire
+        totals[T_TIRE_SQ, i] += f_tire * f_tire
+        totals[T_LIFT, i] += 1.0 if static_load + f_tire <= 0.0 else 0.0
+        totals[T_DEFL_SQ, i] += deflection * deflection
+        totals[T_DEFL_PEAK, i] = max(totals[T_DEFL_PEAK, i], abs_defl)
+        totals[T_HITS, i] += outside * (1.0 - totals[T_OUTSIDE, i])
+        totals[T_OUTSIDE, i] = outside
+
+
+@njit(cache=True, inline="always")
+def _current_totals(totals: NDArray[np.float64], scratch: NDArray[np.float64],
+                    threshold: float, steps: float, first: np.uint64, last: np.uint64) -> None:
+    """The applied current (scratch row 3) held for ``steps`` physics steps: |I| and I^2
+    sums, its change from the last step and crossings of ``threshold``."""
+    for i in range(first, last):
+        current = scratch[3, i]
+        above = 1.0 if current >= threshold else 0.0
+        totals[T_CUR_ABS, i] += steps * abs(current)
+        totals[T_CUR_SQ, i] += steps * current * current
+        totals[T_CUR_CHANGE, i] += abs(current - totals[T_CUR_LAST, i])
+        totals[T_CUR_LAST, i] = current
+        totals[T_SWITCHES, i] += abs(above - totals[T_ABOVE, i])
+        totals[T_ABOVE, i] = above
+
+
+@njit(cache=True)
+def _keep_idle(active: NDArray[np.bool_], wk: NDArray[np.float64], totals: NDArray[np.float64],
+               lo: int, hi: int) -> tuple[bool, NDArray[np.float64], NDArray[np.float64]]:
+    """(whether a car of lo..hi is idle, copies of the block's Wk states and totals if so)."""
+    idle = False
+    for i in range(lo, hi):
+        idle |= not active[i]
+    width = hi - lo if idle else 0
+    kept_wk = np.empty((wk.shape[0], width))
+    kept_totals = np.empty((totals.shape[0], width))
+    if idle:
+        kept_wk[:] = wk[:, lo:hi]
+        kept_totals[:] = totals[:, lo:hi]
+    return idle, kept_wk, kept_totals
+
+
+@njit(cache=True)
+def _restore_idle(active: NDArray[np.bool_], wk: NDArray[np.float64],
+                  totals: NDArray[np.float64], kept_wk: NDArray[np.float64],
+                  kept_totals: NDArray[np.float64], lo: int) -> None:
+    """Put back the Wk states and totals of the idle cars (from ``_keep_idle``)."""
+    for j in range(kept_wk.shape[1]):
+        if not active[lo + j]:
+            wk[:, lo + j] = kept_wk[:, j]
+            totals[:, lo + j] = kept_totals[:, j]
 
 
 @njit(cache=True, nogil=True, fastmath={"contract"}, error_model="numpy")
@@ -168,6 +240,7 @@ def advance_block(plant: Plant, cars: Cars, streams: Streams, lo: int, hi: int) 
     inv_stroke = 1.0 / plant.stroke
     inv_imax = 1.0 / plant.max_current
     lag = physics.inv_time_constant > 0.0
+    idle, kept_wk, kept_totals = _keep_idle(active, wk, totals, lo, hi)
     window = streams.road_window
     if streams.road_table.shape[0] > 1:  # (a single row of zeros: every road is streamed)
         _fill_window(streams.road_table, window, period, n_sub, lo, hi)
@@ -216,37 +289,16 @@ def advance_block(plant: Plant, cars: Cars, streams: Streams, lo: int, hi: int) 
             scratch[1, i] = f_tire
             scratch[2, i] = deflection
             scratch[3, i] = ncur
-        for i in range(first, last):  # a loop of its own: with the RK4 step LLVM gives up
-            on = active[i]
-            body_acc, f_tire, deflection, ncur = scratch[0, i], scratch[1, i], scratch[2, i], scratch[3, i]
-            acc_w = _weighted(sections, wk, i, body_acc, on)
-            acc_w_sq = acc_w * acc_w
-            abs_acc = abs(body_acc)
-            abs_defl = abs(deflection)
-            outside = 1.0 if abs_defl >= plant.stroke else 0.0
-            above = 1.0 if ncur >= plant.switch_threshold else 0.0
-            totals[i, T_ACC_SQ] += body_acc * body_acc if on else 0.0
-            totals[i, T_ACC_W_SQ] += acc_w_sq if on else 0.0
-            totals[i, T_ACC_W_4] += acc_w_sq * acc_w_sq if on else 0.0
-            peak = totals[i, T_ACC_PEAK]
-            totals[i, T_ACC_PEAK] = abs_acc if (on & (abs_acc > peak)) else peak
-            totals[i, T_TIRE] += f_tire if on else 0.0
-            totals[i, T_TIRE_SQ] += f_tire * f_tire if on else 0.0
-            totals[i, T_LIFT] += 1.0 if (on & (plant.static_load + f_tire <= 0.0)) else 0.0
-            totals[i, T_DEFL_SQ] += deflection * deflection if on else 0.0
-            peak = totals[i, T_DEFL_PEAK]
-            totals[i, T_DEFL_PEAK] = abs_defl if (on & (abs_defl > peak)) else peak
-            was_outside = totals[i, T_OUTSIDE]
-            totals[i, T_HITS] += outside * (1.0 - was_outside) if on else 0.0
-            totals[i, T_OUTSIDE] = outside if on else was_outside
-            totals[i, T_CUR_ABS] += abs(ncur) if on else 0.0
-            totals[i, T_CUR_SQ] += ncur * ncur if on else 0.0
-            previous = totals[i, T_CUR_LAST]
-            totals[i, T_CUR_CHANGE] += abs(ncur - previous) if on else 0.0
-            totals[i, T_CUR_LAST] = ncur if on else previous
-            was_above = totals[i, T_ABOVE]
-            totals[i, T_SWITCHES] += abs(above - was_above) if on else 0.0
-            totals[i, T_ABOVE] = above if on else was_above
+        # episode totals at the physics rate, in narrow loops of their own (with the RK4 step,
+        # or all in one, LLVM's alias checks overflow and the loops stay scalar)
+        _comfort_totals(sections, wk, totals, scratch, first, last)
+        _road_totals(totals, scratch, plant.stroke, plant.static_load, first, last)
+        if lag:  # the applied current moves within the period
+            _current_totals(totals, scratch, plant.switch_threshold, 1.0, first, last)
+    if not lag:  # the current is the command, held: once per period, weighted by the steps
+        _current_totals(totals, scratch, plant.switch_threshold, float(n_sub), first, last)
+    if idle:
+        _restore_idle(active, wk, totals, kept_wk, kept_totals, lo)
     for i in range(first, last):
         _store_state_signals(signals, i, active[i], state[0, i], state[1, i], state[2, i],
                              state[3, i], state[4, i])

@@ -288,7 +288,7 @@ class Simulation:
             road_state=np.zeros((2, n)), road_coefficients=np.zeros((N_FILTER_COEFFS, n)),
             road_key=np.zeros(n, dtype=np.uint64), road_table=np.zeros((1, 2, n)),
             road_window=np.zeros((2 * task.n_sub + 1, 2, n)), scratch=np.zeros((4, n)),
-            wk_state=np.zeros((n, 2 * N_WK_SECTIONS)), totals=np.zeros((n, N_TOTALS)))
+            wk_state=np.zeros((2 * N_WK_SECTIONS, n)), totals=np.zeros((N_TOTALS, n)))
         samples: dict[Road, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
         for car in range(n):  # deterministic profiles: sampled once, at construction
             road = task.road_for(car)
@@ -368,8 +368,8 @@ class Simulation:
         c.period[cars] = 0
         c.returns[:, cars] = 0.0
         c.flags[:, cars] = False
-        streams.wk_state[cars] = 0.0
-        streams.totals[cars] = 0.0
+        streams.wk_state[:, cars] = 0.0
+        streams.totals[:, cars] = 0.0
         self._over[cars] = False
         self._n_over = int(np.count_nonzero(self._over))
         row = task.model.signals(c.state[:, cars], start_height, start_velocity)

@@ -261,7 +261,7 @@ def test_vectorisation_and_broadcasting() -> None:
 
 def test_compiled_kernels() -> None:
     table = MR.table
-    assert table.shape == (15,)
+    assert table.shape == (19,)  # a, b, v_fit and the four edge slopes of the continuation
     for v in (-1.3, -0.6, -0.2, 0.0, 0.37, 0.6, 0.95):
         a, b, da, db = damper_parts(v, table)
         edge = min(max(v, -V_FIT), V_FIT)
@@ -278,7 +278,10 @@ def test_compiled_kernels() -> None:
     linear = LinearDamper(800.0).table
     assert damper_force(0.25, 2.0, linear) == pytest.approx(200.0, rel=1e-15)
     assert damper_parts(0.25, linear) == pytest.approx((200.0, 0.0, 800.0, 0.0), rel=1e-15)
-    assert np.isinf(RAW.table[-1])  # raw polynomial: no edge
+    assert np.isinf(RAW.table[14]) and np.all(RAW.table[15:] == 0.0)  # raw polynomial: no edge
+    for v in (-1.3, 0.0, 0.95, 2.0):  # and no continuation: damper_force is the polynomial
+        a, b, _, _ = damper_parts(v, RAW.table)
+        assert damper_force(v, 3.0, RAW.table) == pytest.approx(a + 3.0 * b, rel=1e-13)
 
 
 # ----------------------------------------------------------------------------- validation
