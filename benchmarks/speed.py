@@ -5,7 +5,9 @@ Targets, each a ratio against a reference timed in the same process:
     >= 1.0 x gym.make("Pendulum-v1"); the native vector env at N = 1024 >= 100 x the single env;
   * RL throughput at the registered defaults (5 ms control, 10 s episodes), whole episodes with
     their (auto)resets: the vector env at N = 1024 >= 100 x the single env with its resets;
-  * a 1024-car reset <= 5 % of one default episode's stepping time;
+  * a 1024-car reset <= 5 % of one default episode's stepping time (the reset an autoreset
+    does: new road streams from each sub-env's generator; a seeded reset also builds the
+    generators, reported beside it);
   * peak memory of a 1024-car vector env with duration = 100 s and 1 ms steps <= 200 MB
     (tracemalloc: every numpy allocation of construction, reset and stepping).
 Timed figures are the best of ``--repeats`` runs (less noise from other processes).
@@ -62,22 +64,27 @@ def vector_env_rate(make: Callable[[], gym.vector.VectorEnv], steps: int, seed: 
     return rate
 
 
-def reset_and_episode_times(n: int, repeats: int) -> tuple[float, float]:
-    """(seconds of one reset of n cars, seconds of stepping one default episode of n cars)."""
+def reset_and_episode_times(n: int, repeats: int) -> tuple[float, float, float]:
+    """Seconds of one reset of n cars as autoresets and unseeded resets do it (new road
+    streams from each sub-env's generator), of one seeded reset (which also builds the n
+    generators, seed + i each), and of stepping one default episode of n cars."""
     env = gym.make_vec("MRQuarterCar-v0", num_envs=n)
     actions = np.ones((n, 1), np.float32)
     env.reset(seed=0)
-    resets, episodes = [], []
+    resets, seeded, episodes = [], [], []
     for k in range(repeats):
         start = time.perf_counter()
-        env.reset(seed=k + 1)
+        env.reset()
         resets.append(time.perf_counter() - start)
+        start = time.perf_counter()
+        env.reset(seed=k + 1)
+        seeded.append(time.perf_counter() - start)
         start = time.perf_counter()
         for _ in range(env.unwrapped.max_steps - 1):  # the last step would autoreset next step
             env.step(actions)
         episodes.append(time.perf_counter() - start)
     env.close()
-    return min(resets), min(episodes)
+    return min(resets), min(seeded), min(episodes)
 
 
 def peak_memory(n: int, duration: float = 100.0, steps: int = 200) -> float:
@@ -123,12 +130,12 @@ def main(argv: Sequence[str] | None = None) -> dict[str, float]:
     single_rl = _best(lambda: single_env_rate(lambda: gym.make("MRQuarterCar-v0"), 3 * 2000), args.repeats)
     vector_rl = _best(lambda: vector_env_rate(lambda: gym.make_vec("MRQuarterCar-v0", num_envs=n),
                                               2 * 2000 + 1), 1)
-    reset, episode = reset_and_episode_times(n, args.repeats)
+    reset, seeded_reset, episode = reset_and_episode_times(n, args.repeats)
     memory = peak_memory(n)
 
     figures = {"pendulum": pendulum, "single": single, "native_vector": native,
                "native_vector_threaded": threaded, "sync_vector": sync, "single_rl": single_rl,
-               "vector_rl": vector_rl, "reset_s": reset, "episode_s": episode, "peak_memory": memory}
+               "vector_rl": vector_rl, "reset_s": reset, "seeded_reset_s": seeded_reset, "episode_s": episode, "peak_memory": memory}
     print(f"best of {args.repeats}; pure stepping at sim_dt = control_dt = 1 ms, pre-generated actions")
     print(f"  gym.make('Pendulum-v1')                 {pendulum:14,.0f} steps/s")
     print(f"  gym.make('MRQuarterCar-v0')             {single:14,.0f} steps/s  {single / pendulum:6.2f} x Pendulum   (target >= 1.0)")
@@ -138,7 +145,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, float]:
     print("RL throughput at the registered defaults (5 ms control, 10 s episodes, resets included)")
     print(f"  single env with its resets              {single_rl:14,.0f} steps/s")
     print(f"  native vector env, N = {n:<5d}, autoreset {vector_rl:14,.0f} steps/s  {vector_rl / single_rl:6.1f} x single     (target >= 100)")
-    print(f"  reset of {n} cars                     {reset * 1e3:11.2f} ms     {100 * reset / episode:6.2f} % of one episode's stepping ({episode:.3f} s; target <= 5 %)")
+    print(f"  reset of {n} cars (as an autoreset)   {reset * 1e3:11.2f} ms     {100 * reset / episode:6.2f} % of one episode's stepping ({episode:.3f} s; target <= 5 %)")
+    print(f"  seeded reset (builds {n} generators)  {seeded_reset * 1e3:11.2f} ms     {100 * seeded_reset / episode:6.2f} %")
     print(f"peak memory, {n} cars, duration 100 s, 1 ms steps: {memory / 1e6:8.1f} MB (target <= 200 MB)")
     return figures
 

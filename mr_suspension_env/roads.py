@@ -776,10 +776,16 @@ class ISO8608(Road):
         """
         self._require_filter("filter_start")
         _check_rng(rng)
-        key = int(rng.integers(0, _UINT64_MAX, dtype=np.uint64, endpoint=True))
-        eta0, eta1 = rng.standard_normal(2).tolist()
-        c00, c10, c11 = _start_factor(self)
+        key, eta0, eta1 = stream_draws(rng)
+        c00, c10, c11 = self.start_factor
         return key, c00 * eta0, c10 * eta0 + c11 * eta1
+
+    @property
+    def start_factor(self) -> tuple[float, float, float]:
+        """Lower Cholesky factor (c00, c10, c11) of the stationary covariance P_inf: the
+        stream starts at (z0, v0) = (c00 eta0, c10 eta0 + c11 eta1) [m, m/s]."""
+        self._require_filter("start_factor")
+        return _start_factor(self)
 
     def _require_filter(self, what: str) -> None:
         if self.method != "filter":
@@ -861,6 +867,15 @@ def _filter_coefficients(road: ISO8608, h: float) -> np.ndarray:
     coefficients = discretise(*road.filter_constants, h)
     coefficients.setflags(write=False)
     return coefficients
+
+
+def stream_draws(rng: np.random.Generator) -> tuple[int, float, float]:
+    """The draws that start a filtered-noise stream, in this order: the key (uniform on all
+    uint64, as a Python int) and eta ~ N(0, I_2). ``ISO8608.filter_start`` and the simulation's
+    batched resets both draw through here, so a seed gives the same road either way."""
+    key = int(rng.integers(0, _UINT64_MAX, dtype=np.uint64, endpoint=True))
+    eta0, eta1 = rng.standard_normal(2).tolist()
+    return key, eta0, eta1
 
 
 @lru_cache(maxsize=256)

@@ -26,7 +26,7 @@ from .kernel import N_TOTALS, N_WK_SECTIONS, Cars, Plant, Streams, advance, comp
 from .metrics import wk_bilinear_sos
 from .road_filter import N_FILTER_COEFFS
 from .params import QuarterCarParams, check_nonnegative, check_positive
-from .roads import ISO8608, Road, RoadRealisation, make_road
+from .roads import ISO8608, Road, RoadRealisation, make_road, stream_draws
 from .stability import check_sim_dt
 
 __all__ = [
@@ -289,10 +289,18 @@ class Simulation:
             road_key=np.zeros(n, dtype=np.uint64), road_table=np.zeros((1, 2, n)),
             road_window=np.zeros((2 * task.n_sub + 1, 2, n)), scratch=np.zeros((4, n)),
             wk_state=np.zeros((2 * N_WK_SECTIONS, n)), totals=np.zeros((N_TOTALS, n)))
+        # streamed roads: each car's filter coefficients and start factor, looked up once
+        self._streamed = np.zeros(n, dtype=np.bool_)
+        self._coefficients = np.zeros((N_FILTER_COEFFS, n))
+        self._start_factors = np.zeros((3, n))
         samples: dict[Road, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
-        for car in range(n):  # deterministic profiles: sampled once, at construction
+        for car in range(n):
             road = task.road_for(car)
-            if not _streamed(road) and not road.is_random:
+            if _streamed(road):
+                self._streamed[car] = True
+                self._coefficients[:, car] = road.filter_coefficients(self._half_step)
+                self._start_factors[:, car] = road.start_factor
+            elif not road.is_random:  # deterministic profiles: sampled once, at construction
                 if road not in samples:
                     samples[road] = self._samples(road.realise(None, task.duration))
                 self._tabulate(car, road, samples[road])
@@ -340,25 +348,38 @@ class Simulation:
         task, streams = self.task, self.streams
         cars = np.asarray(cars, dtype=np.intp)
         h = self._half_step
-        for car, rng in zip(cars.tolist(), rngs, strict=True):
-            profile = task.road_for(car) if road is None else road
-            if _streamed(profile):
-                key, height, velocity = profile.filter_start(rng)
-                streams.road_key[car] = key
-                streams.road_state[0, car], streams.road_state[1, car] = height, velocity
-                streams.road_coefficients[:, car] = profile.filter_coefficients(h)
+        if road is None:
+            streamed = self._streamed[cars]
+            coefficients, factors = self._coefficients[:, cars], self._start_factors[:, cars]
+        else:
+            streamed = np.full(cars.size, _streamed(road))
+            if _streamed(road):
+                coefficients = np.repeat(road.filter_coefficients(h)[:, None], cars.size, axis=1)
+                factors = np.repeat(np.array(road.start_factor)[:, None], cars.size, axis=1)
+        keys = np.zeros(cars.size, dtype=np.uint64)
+        eta = np.zeros((2, cars.size))
+        for k, (car, rng) in enumerate(zip(cars.tolist(), rngs, strict=True)):
+            if streamed[k]:  # the draws only; the rest is vectorised below
+                keys[k], eta[0, k], eta[1, k] = stream_draws(rng)
                 if self._tabulated[car] is not None:
                     self._tabulate(car, None, None)
                 continue
-            streams.road_key[car] = 0
-            streams.road_state[:, car] = 0.0
-            streams.road_coefficients[:, car] = 0.0
+            profile = task.road_for(car) if road is None else road
             if profile.is_random:  # a new realisation in the car's column
                 self._tabulate(car, profile, self._samples(
                     profile.realise(rng, task.duration, sample_interval=h)))
             elif self._tabulated[car] != profile:
                 self._tabulate(car, profile, self._samples(profile.realise(None, task.duration)))
-            streams = self.streams  # the table may have grown
+        streams = self.streams  # the table may have grown
+        on = cars[streamed]
+        streams.road_key[cars] = keys
+        streams.road_state[:, cars] = 0.0
+        streams.road_coefficients[:, cars] = 0.0
+        if on.size:  # the stationary start, (z0, v0) = chol(P_inf) eta, as ISO8608.filter_start
+            f, e = factors[:, streamed], eta[:, streamed]
+            streams.road_state[0, on] = f[0] * e[0]
+            streams.road_state[1, on] = f[1] * e[0] + f[2] * e[1]
+            streams.road_coefficients[:, on] = coefficients[:, streamed]
         streams = self.streams
         start_height = streams.road_table[0, 0, cars] + streams.road_state[0, cars]
         start_velocity = streams.road_table[0, 1, cars] + streams.road_state[1, cars]
