@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import Any, NamedTuple
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from .dynamics import COST_NAMES, SIGNAL_INDEX
@@ -52,23 +53,52 @@ def reset_values(sim: Simulation) -> NDArray[np.float64]:
 def step_batch(sim: Simulation, observation: NDArray[np.float32], n_ended: int) -> StepBatch:
     """The outputs of ``sim``'s last period (``observation`` and ``n_ended`` from advance)."""
     cars = sim.cars
-    values = np.empty((len(INFO_KEYS), sim.n))
-    k = len(INFO_SIGNALS)
-    values[:k] = cars.signals[INFO_ROWS]
-    values[k:-1] = cars.returns[1:]
-    values[-1] = cars.period * sim.task.control_dt
-    rewards = cars.returns[0].copy()
-    terminated, truncated = cars.flags[0].copy(), cars.flags[1].copy()
+    k = len(INFO_KEYS)
+    out = np.empty((k + 3, sim.n))  # INFO_KEYS rows, the reward, the two flags: one fresh array
+    _gather_entry(cars.signals, cars.returns, cars.flags, cars.period, sim.task.control_dt,
+                  INFO_ROWS, out)
+    values, rewards = out[:k], out[k]
+    terminated, truncated = out[k + 1] > 0.0, out[k + 2] > 0.0
     if not n_ended:
         return StepBatch(observation, rewards, terminated, truncated, values, None, None)
     if terminated.any():  # the terms are NaN or inf: the penalty replaces them
         rewards[terminated] = NON_FINITE_REWARD
-        values[k:-1, terminated] = 0.0
+        values[len(INFO_SIGNALS):-1, terminated] = 0.0
         observation[terminated] = np.nan_to_num(observation[terminated], nan=0.0, posinf=0.0,
                                                 neginf=0.0)
     ended = np.flatnonzero(terminated | truncated)
     return StepBatch(observation, rewards, terminated, truncated, values, ended,
                      episode_metrics(sim, ended))
+
+
+_GATHER_SIGNATURE = "void(f8[:, ::1], f8[:, ::1], b1[:, ::1], i8[::1], f8, intp[::1], f8[:, ::1])"
+
+
+@njit(_GATHER_SIGNATURE, cache=True)
+def _gather(signals: NDArray[np.float64], returns: NDArray[np.float64], flags: NDArray[np.bool_],
+            period: NDArray[np.int64], control_dt: float, rows: NDArray[np.intp],
+            out: NDArray[np.float64]) -> None:
+    """Fill a step's fresh array in one pass: INFO_KEYS rows (the signal ``rows``, the reward
+    terms, time), then the reward and the flags (1.0 for True)."""
+    n = period.size
+    k = rows.size
+    terms = returns.shape[0] - 1
+    for q in range(k):
+        for i in range(n):
+            out[q, i] = signals[rows[q], i]
+    for q in range(terms):
+        for i in range(n):
+            out[k + q, i] = returns[q + 1, i]
+    t = k + terms
+    for i in range(n):
+        out[t, i] = period[i] * control_dt
+        out[t + 1, i] = returns[0, i]
+        out[t + 2, i] = 1.0 if flags[0, i] else 0.0
+        out[t + 3, i] = 1.0 if flags[1, i] else 0.0
+
+
+# the compiled entry point: skips the dispatcher's argument typing (a microsecond a step)
+_gather_entry = _gather.overloads[_gather.signatures[0]].entry_point
 
 
 def add_masked(info: dict[str, Any], key: str, values: Any, mask: NDArray[np.bool_]) -> None:
