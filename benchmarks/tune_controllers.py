@@ -53,7 +53,7 @@ TRAINING_ROADS: tuple[RoadCase, ...] = tuple(
 GRIDS: dict[str, dict[str, Sequence[Any]]] = {
     "skyhook": {"c_sky": (250.0, 500.0, 1000.0, 1500.0, 2000.0, 3000.0, 4000.0, 6000.0, 8000.0)},
     "groundhook": {"c_gnd": (100.0, 250.0, 500.0, 1000.0, 1500.0, 2000.0, 3000.0)},
-    "hybrid": {"gain": (500.0, 1000.0, 2000.0, 4000.0), "alpha": (0.25, 0.5, 0.75, 0.9, 1.0)},
+    "hybrid": {"gain": (500.0, 1000.0, 2000.0, 4000.0, 8000.0), "alpha": (0.25, 0.5, 0.75, 0.9, 1.0)},
     "sh-add": {"alpha": (0.01, 0.02, 0.044, 0.08, 0.15, 0.3, 0.6, 1.2)},
     "clipped-lqr": {"deflection": (1.0, 10.0, 1e2, 1e3, 1e4), "tire_deflection": (1.0, 10.0, 1e2, 1e3, 1e4, 1e5)},
     # mu1 from the paper's 0.5 up: with mu1 = mu2 = 0 the current never leaves 0 A and the law
