@@ -26,6 +26,7 @@ INFO_ROWS = np.array([SIGNAL_INDEX[name] for name in INFO_SIGNALS], dtype=np.int
 REWARD_TERM_KEYS: tuple[str, ...] = tuple(f"reward_{name}" for name in COST_NAMES)
 #: Per-car float entries of every step's info, in the row order of ``StepBatch.values``.
 INFO_KEYS: tuple[str, ...] = (*INFO_SIGNALS, *REWARD_TERM_KEYS, "time")
+_ALWAYS = frozenset((*INFO_SIGNALS, "time"))  # reported for every sub-env, stepped or not
 #: Reward of the step on which the state became non-finite (finite, so learners ingest no NaN).
 NON_FINITE_REWARD = -1.0e6
 
@@ -124,9 +125,6 @@ def vector_info(batch: StepBatch, active: NDArray[np.bool_], clipped: NDArray[np
         add_masked(info, "episode_metrics", _spread(batch.metrics, batch.ended, active.size),
                    batch.terminated | batch.truncated)
     return info
-
-
-_ALWAYS = frozenset((*INFO_SIGNALS, "time"))  # reported for every sub-env, stepped or not
 
 
 def _spread(metrics: dict[str, Any], cars: NDArray[np.intp], n: int) -> dict[str, Any]:

@@ -108,6 +108,7 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
         self._clipped = np.zeros(self.num_envs, dtype=np.int64)
         self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
         self._every = np.ones(self.num_envs, dtype=np.bool_)
+        self._none = np.zeros(self.num_envs, dtype=np.bool_)  # never written: no sub-env restarts
         self._started = False
 
     def _reset_cars(self, cars: NDArray[np.intp]) -> None:
@@ -131,7 +132,7 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
         else:
             raise ValueError(f"seed must be None, an int or a sequence of {self.num_envs} seeds, got {seed!r}")
         self._reset_cars(np.arange(self.num_envs))
-        self._autoreset[:] = False
+        self._autoreset = self._none
         self._started = True
         return self._sim.observation(), self._signal_info()
 
@@ -175,7 +176,7 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
                 info["final_info"] = final_info
                 info["_final_info"] = done.copy()
         else:
-            self._autoreset = done if ended else np.zeros(self.num_envs, dtype=np.bool_)
+            self._autoreset = done if ended else self._none
         if restarting:
             cars = np.flatnonzero(restart)
             self._reset_cars(cars)

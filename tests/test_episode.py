@@ -60,7 +60,10 @@ def test_streamed_metrics_match_the_exact_offline_metrics_on_a_long_iso_road() -
     # current rate: the stream counts the first step from 0 A too, over n steps
     total_variation = np.abs(np.diff(records["current"], prepend=0.0)).sum()
     assert streamed["current_rate"] == pytest.approx(total_variation / duration, rel=1e-9)
-    assert streamed["switching_rate"] == pytest.approx(exact["switching_rate"], rel=1e-3)
+    # switches: crossings of I_max / 2 counted from the initial 0 A, over n steps
+    above = np.concatenate([[False], records["current"] >= 1.5])
+    crossings = np.count_nonzero(above[1:] != above[:-1])
+    assert streamed["switching_rate"] == pytest.approx(crossings / duration, rel=1e-12)
 
 
 def test_the_kernel_road_is_the_offline_realisation() -> None:
