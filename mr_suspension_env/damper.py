@@ -4,9 +4,9 @@ Every model here is *affine in the current*:
 
     F(v, I) = A(v) + I B(v),      v = z_s' - z_u' [m/s],  I in [0, I_max] [A],  F [N]
 
-with A and B polynomials of degree <= 6 in v (eq. 3), so one compiled kernel (``damper_parts``)
-serves every model, the dynamics core and the controllers alike. F > 0 pushes the body down and
-the wheel up, i.e. opposes a positive deflection rate (eq. 1).
+with A and B polynomials of degree <= 6 in v (eq. 3), so one packed table serves every model:
+``damper_force`` in the dynamics core, ``damper_parts`` (with the slopes) for the controllers.
+F > 0 pushes the body down and the wheel up, i.e. opposes a positive deflection rate (eq. 1).
 
 * ``PolynomialMRDamper``: the paper's eq. (3) with the Table 2 coefficients. The polynomial was
   fitted to peak forces at peak test velocities up to 0.6 m/s (Fig. 3) and misbehaves outside

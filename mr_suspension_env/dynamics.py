@@ -26,7 +26,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from .damper import Damper, PolynomialMRDamper, damper_force
+from .damper import TABLE_SIZE, Damper, PolynomialMRDamper, damper_force
 from .params import QuarterCarParams, check_positive
 
 __all__ = [
@@ -224,6 +224,10 @@ class QuarterCarModel:
         p = self.params
         tau = self.damper.time_constant
         table = self.damper.table
+        if table.shape != (TABLE_SIZE,):
+            raise ValueError(f"{type(self.damper).__name__}.table must have shape ({TABLE_SIZE},) "
+                             f"(the layout in damper.py: coefficients, v_fit, edge slopes), got "
+                             f"{table.shape}")
         table.flags.writeable = False
         physics = Physics(
             inv_sprung_mass=1.0 / p.sprung_mass,

@@ -2,19 +2,17 @@
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from gymnasium.envs.registration import EnvSpec
 from numpy.typing import NDArray
 
 from .render import render_frame
 from .roads import Road, make_road
 from .simulation import Simulation, SuspensionTask, TaskDescription, check_command, make_task
-from .step import INFO_SIGNALS, NON_FINITE_REWARD, REWARD_TERM_KEYS, reset_values, single_info, step_batch
+from .step import INFO_SIGNALS, NON_FINITE_REWARD, REWARD_TERM_KEYS, reset_info, single_info, step_batch
 
 __all__ = ["MRQuarterCarEnv", "observation_space_for", "INFO_SIGNALS", "ENV_ID",
            "NON_FINITE_REWARD", "REWARD_TERM_KEYS"]
@@ -77,9 +75,11 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
 
     ## Episode End
 
-    Truncation after ``duration`` seconds (10 s: 2000 steps at 5 ms), by the env itself: the
-    registration has no TimeLimit, ``gym.make(..., duration=30.0)`` gives 30 s episodes, and
-    ``env.spec.max_episode_steps`` reports duration / control_dt. Termination only if the
+    Truncation after ``duration`` seconds (10 s: 2000 steps at 5 ms), by the env itself
+    (``env.unwrapped.max_steps`` steps): the registration has no TimeLimit, so
+    ``gym.make(..., duration=30.0)``, a spec round trip and rl_zoo3's ``--env-kwargs`` give
+    30 s episodes, and ``env.spec.max_episode_steps`` is None (a value there would make
+    ``gym.make(spec, duration=...)`` add a TimeLimit of the old length). Termination only if the
     state becomes non-finite (``info["non_finite_state"]``); non-finite observation entries
     are then returned as 0, the reward is ``NON_FINITE_REWARD`` (-1e6), reported as the term
     ``info["reward_non_finite"]`` with the other terms 0.
@@ -131,19 +131,6 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
         """Steps per episode (duration / control_dt)."""
         return self.task.n_steps
 
-    @property
-    def spec(self) -> EnvSpec | None:
-        """The registration spec; ``max_episode_steps`` is this env's own episode length."""
-        return self._spec
-
-    @spec.setter
-    def spec(self, value: EnvSpec | None) -> None:
-        if value is not None and value.max_episode_steps is None:
-            value = dataclasses.replace(value, max_episode_steps=self.task.n_steps)
-        self._spec = value
-
-    _spec: EnvSpec | None = None
-
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[NDArray[np.float32], dict[str, Any]]:
         """Start an episode on a new road realisation. ``options={"road": Road or name}`` drives
@@ -158,8 +145,7 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
         self._sim.reset_car(0, self.np_random, road)
         self._clipped = 0
         self._needs_reset = False
-        values = reset_values(self._sim)[:, 0].tolist()
-        info: dict[str, Any] = dict(zip((*INFO_SIGNALS, "time"), values))
+        info: dict[str, Any] = {name: float(values[0]) for name, values in reset_info(self._sim).items()}
         return self._sim.observation()[0], info
 
     def step(self, action: NDArray[np.float32]) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:

@@ -88,7 +88,8 @@ class Plant(NamedTuple):
 
 
 class Cars(NamedTuple):
-    """Run-time arrays of n cars, batch last (written by ``advance`` for the active cars)."""
+    """Run-time arrays of n cars, batch last except ``observation`` (n, k), the layout envs
+    return (written by ``advance`` for the active cars)."""
 
     state: NDArray[np.float64]         # (5, n) dynamics.STATE_NAMES
     command: NDArray[np.float64]       # (n,) current held over the period [A]

@@ -125,11 +125,7 @@ class SuspensionTask:
             raise ValueError(f"duration ({duration!r} s) must be a whole multiple of control_dt "
                              f"({control_dt!r} s); their ratio is {steps!r}")
         set_(self, "n_steps", int(round(steps)))
-        tau = self.damper.time_constant
-        if 0.0 < tau < 0.5 * sim_dt:  # RK4 is unstable for the lag once sim_dt / tau > 2.785
-            raise ValueError(f"the damper's time_constant ({tau!r} s) must be 0 or >= sim_dt / 2 "
-                             f"({0.5 * sim_dt!r} s): RK4 cannot integrate a faster current lag")
-        check_sim_dt(self.model, sim_dt)  # RK4's stability region, from the linearisation
+        check_sim_dt(self.model, sim_dt)  # RK4's stability region (the current lag's too)
         if isinstance(self.road, (Road, str)):
             set_(self, "road", make_road(self.road))
         elif isinstance(self.road, Sequence):

@@ -47,7 +47,7 @@ def test_registration() -> None:
     env = gym.make("MRQuarterCar-v0")
     assert isinstance(env.unwrapped, MRQuarterCarEnv)
     assert env.unwrapped.max_steps == 2000  # 10 s / 5 ms
-    assert env.spec.max_episode_steps == 2000  # what tools read from the spec
+    assert env.spec.max_episode_steps is None  # no TimeLimit can cut an episode short
     assert not any(w.name == "TimeLimit" for w in env.spec.additional_wrappers)
 
 
@@ -189,8 +189,10 @@ def test_termination_only_on_non_finite_state() -> None:
 
 
 def test_fast_current_lag_is_refused() -> None:
-    with pytest.raises(ValueError, match="time_constant"):
+    # the lag's eigenvalue -1 / tau is RK4's limit: sim_dt <= 2.785 tau
+    with pytest.raises(ValueError, match="stability limit"):
         MRQuarterCarEnv(damper=PolynomialMRDamper(time_constant=1e-4))  # sim_dt 1 ms
+    MRQuarterCarEnv(damper=PolynomialMRDamper(time_constant=0.00045))  # 1 ms <= 1.25 ms: fine
 
 
 def test_task_is_read_only() -> None:
@@ -305,18 +307,18 @@ def test_duration_is_the_one_episode_length(recwarn) -> None:
     from gymnasium.wrappers import RecordEpisodeStatistics
 
     env = gym.make("MRQuarterCar-v0", duration=30.0)
-    assert env.spec.max_episode_steps == 6000
+    assert env.unwrapped.max_steps == 6000
     steps, info = episode_length(env)
     assert steps == 6000 and info["time"] == pytest.approx(30.0)
     assert info["episode_metrics"]["duration"] == pytest.approx(30.0)  # the env saw the end
     env = RecordEpisodeStatistics(gym.make("MRQuarterCar-v0", duration=30.0, control_dt=0.01))
     steps, info = episode_length(env)
     assert steps == 3000 and info["episode"]["l"] == 3000
-    assert mr_suspension_env.make(control_dt=0.001, duration=2.0).spec.max_episode_steps == 2000
     assert episode_length(mr_suspension_env.make(control_dt=0.001, duration=2.0))[0] == 2000
-    # a spec round trip (as tools that re-create envs do) keeps the length
-    again = gym.make(gym.make("MRQuarterCar-v0", duration=3.0).spec)
-    assert again.spec.max_episode_steps == 600 and episode_length(again)[0] == 600
+    # a spec round trip (as tools that re-create envs do) keeps the length, or takes a new one
+    spec = gym.make("MRQuarterCar-v0", duration=3.0).spec
+    assert episode_length(gym.make(spec))[0] == 600
+    assert episode_length(gym.make(spec, duration=5.0))[0] == 1000
     assert not [w for w in recwarn if "max_episode_steps" in str(w.message)]
 
 
