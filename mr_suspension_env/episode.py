@@ -20,13 +20,13 @@ from .kernel import (T_ACC_PEAK, T_ACC_SQ, T_ACC_W_4, T_ACC_W_SQ, T_CUR_ABS, T_C
 from .metrics import comfort_reaction
 from .simulation import Simulation
 
-__all__ = ["episode_metrics", "COIL_RESISTANCE"]
+__all__ = ["streamed_metrics", "COIL_RESISTANCE"]
 
 #: Coil resistance [ohm] used for the coil-power metric (a typical automotive MR damper coil).
 COIL_RESISTANCE = 1.0
 
 
-def episode_metrics(sim: Simulation, cars: NDArray[np.intp]) -> dict[str, Any]:
+def streamed_metrics(sim: Simulation, cars: NDArray[np.intp]) -> dict[str, Any]:
     """The episode metrics (the keys of ``metrics.EPISODE_METRIC_UNITS``) of ``cars`` so far: a dict of
     arrays of len(cars), ``comfort_class`` a list of labels, plus ``_valid`` (bool array):
     False, with NaN values and "" labels, where an episode has not run 2 periods or is not

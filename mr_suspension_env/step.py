@@ -14,11 +14,11 @@ from numba import njit
 from numpy.typing import NDArray
 
 from .dynamics import COST_NAMES, SIGNAL_INDEX
-from .episode import episode_metrics
+from .episode import streamed_metrics
 from .simulation import Simulation
 
 __all__ = ["INFO_SIGNALS", "INFO_KEYS", "REWARD_TERM_KEYS", "NON_FINITE_REWARD", "StepBatch",
-           "step_batch", "reset_values", "vector_info", "single_info", "add_masked"]
+           "step_batch", "reset_info", "RESET_KEYS", "vector_info", "single_info", "add_masked"]
 
 #: Signals copied into every step's info (SI units; see dynamics.SIGNAL_NAMES).
 INFO_SIGNALS: tuple[str, ...] = ("body_acc", "deflection", "tire_force", "current", "road_height")
@@ -26,7 +26,9 @@ INFO_ROWS = np.array([SIGNAL_INDEX[name] for name in INFO_SIGNALS], dtype=np.int
 REWARD_TERM_KEYS: tuple[str, ...] = tuple(f"reward_{name}" for name in COST_NAMES)
 #: Per-car float entries of every step's info, in the row order of ``StepBatch.values``.
 INFO_KEYS: tuple[str, ...] = (*INFO_SIGNALS, *REWARD_TERM_KEYS, "time")
-_ALWAYS = frozenset((*INFO_SIGNALS, "time"))  # reported for every sub-env, stepped or not
+#: Per-car entries of a reset's info.
+RESET_KEYS: tuple[str, ...] = (*INFO_SIGNALS, "time")
+_ALWAYS = frozenset(RESET_KEYS)  # reported for every sub-env, stepped or not
 #: Reward of the step on which the state became non-finite (finite, so learners ingest no NaN).
 NON_FINITE_REWARD = -1.0e6
 
@@ -40,15 +42,15 @@ class StepBatch(NamedTuple):
     truncated: NDArray[np.bool_]       # the episode reached its length
     values: NDArray[np.float64]        # (len(INFO_KEYS), n)
     ended: NDArray[np.intp] | None     # cars whose episode ended, None if none did
-    metrics: dict[str, Any] | None     # episode_metrics of the ended cars
+    metrics: dict[str, Any] | None     # streamed_metrics of the ended cars
 
 
-def reset_values(sim: Simulation) -> NDArray[np.float64]:
-    """(len(INFO_SIGNALS) + 1, n): the info signals and time of every car."""
-    values = np.empty((len(INFO_SIGNALS) + 1, sim.n))
+def reset_info(sim: Simulation) -> dict[str, NDArray[np.float64]]:
+    """The per-car info of a reset (RESET_KEYS: the info signals and time), new arrays."""
+    values = np.empty((len(RESET_KEYS), sim.n))
     values[:-1] = sim.cars.signals[INFO_ROWS]
     values[-1] = sim.cars.period * sim.task.control_dt
-    return values
+    return dict(zip(RESET_KEYS, values))
 
 
 def step_batch(sim: Simulation, observation: NDArray[np.float32], n_ended: int) -> StepBatch:
@@ -69,7 +71,7 @@ def step_batch(sim: Simulation, observation: NDArray[np.float32], n_ended: int) 
                                                 neginf=0.0)
     ended = np.flatnonzero(terminated | truncated)
     return StepBatch(observation, rewards, terminated, truncated, values, ended,
-                     episode_metrics(sim, ended))
+                     streamed_metrics(sim, ended))
 
 
 _GATHER_SIGNATURE = "void(f8[:, ::1], f8[:, ::1], b1[:, ::1], i8[::1], f8, intp[::1], f8[:, ::1])"
@@ -112,7 +114,8 @@ def vector_info(batch: StepBatch, active: NDArray[np.bool_], clipped: NDArray[np
                 clipped_total: NDArray[np.int64]) -> dict[str, Any]:
     """Masked infos of n sub-envs; ``active`` masks the entries of sub-envs that stepped."""
     info: dict[str, Any] = {}
-    every = np.ones(active.size, dtype=np.bool_)
+    every = np.ones(active.size, dtype=np.bool_)  # fresh masks every step (shared by the keys
+    active = active.copy()                        # of this step, never with a later step)
     for row, key in enumerate(INFO_KEYS):
         add_masked(info, key, batch.values[row], every if key in _ALWAYS else active)
     add_masked(info, "action_clipped", clipped, active)

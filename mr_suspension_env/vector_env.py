@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 
 from .env import observation_space_for
 from .simulation import Simulation, TaskDescription, check_commands, make_task
-from .step import INFO_SIGNALS, reset_values, step_batch, vector_info
+from .step import reset_info, step_batch, vector_info
 
 __all__ = ["MRQuarterCarVectorEnv"]
 
@@ -60,7 +60,7 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
     ``num_envs``; ``max_episode_steps`` (injected by ``gym.make_vec`` from the registration);
     ``autoreset_mode``; ``road``: a Road or name for all, or a sequence of num_envs of them
     (e.g. one sine frequency per sub-env); ``parallel=True`` spreads batches of >= 256 cars
-    over numba's threads (faster on an idle machine, much slower when other processes compete
+    over a thread pool, one block of cars per core (faster on an idle machine, much slower when other processes compete
     for the cores; off by default); the single env's other keyword arguments. Infos are one
     dict of arrays with ``_key`` masks (Gymnasium's vector convention). Each sub-env draws its
     roads from its own generator, seeded ``seed + i`` by ``reset(seed)``.
@@ -138,11 +138,11 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
 
     def _signal_info(self) -> dict[str, Any]:
         """The INFO_SIGNALS and time of every sub-env (new arrays; masks all True)."""
-        values = reset_values(self._sim)
         info: dict[str, Any] = {}
-        for row, name in enumerate((*INFO_SIGNALS, "time")):
-            info[name] = values[row]
-            info[f"_{name}"] = self._every.copy()
+        mask = self._every.copy()
+        for name, values in reset_info(self._sim).items():
+            info[name] = values
+            info[f"_{name}"] = mask
         return info
 
     def step(self, actions: NDArray[np.float32]) -> tuple[NDArray[np.float32], NDArray[np.float64],
@@ -182,7 +182,6 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
             self._reset_cars(cars)
             observation = batch.observation
             observation[cars] = sim.observation()[cars]
-            values = reset_values(sim)
-            for row, name in enumerate((*INFO_SIGNALS, "time")):
-                info[name][cars] = values[row, cars]
+            for name, values in reset_info(sim).items():
+                info[name][cars] = values[cars]
         return batch.observation, batch.rewards, batch.terminated, batch.truncated, info

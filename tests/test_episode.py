@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mr_suspension_env import ISO8608
+from mr_suspension_env import ISO8608, PolynomialMRDamper
 from mr_suspension_env.env import MRQuarterCarEnv
 from mr_suspension_env.metrics import episode_metrics
 from mr_suspension_env.roads import DEFAULT_SAMPLE_INTERVAL
@@ -40,12 +40,19 @@ def test_metrics_are_at_the_physics_rate_whatever_the_control_rate() -> None:
             assert value == pytest.approx(fast[key], rel=1e-12, abs=1e-15), key
 
 
-def test_streamed_metrics_match_the_exact_offline_metrics_on_a_long_iso_road() -> None:
+@pytest.mark.parametrize("road, time_constant", [
+    (ISO8608("D", speed=25.0), 0.0),
+    (ISO8608("F", speed=25.0), 0.0),      # rough enough to reach the stroke: hits counted
+    (ISO8608("D", speed=25.0), 0.012),    # a coil lag: the current moves within the period
+])
+def test_streamed_metrics_match_the_exact_offline_metrics_on_a_long_iso_road(road, time_constant) -> None:
     """control_dt = sim_dt = 1 ms: the info records are the samples the kernel accumulates.
     Sums, peaks and counts agree to rounding; a_w and VDV (bilinear Wk at 1 kHz from rest vs
-    the exact frequency-domain Wk of the whole record, circular) within 1 %."""
+    the exact frequency-domain Wk of the whole record, circular) within 0.1 % (measured about
+    1e-4: the bilinear filter's error at 1 kHz and the start transient of 120 s)."""
     duration = 120.0
-    env = MRQuarterCarEnv(duration=duration, control_dt=0.001, road=ISO8608("D", speed=25.0))
+    env = MRQuarterCarEnv(duration=duration, control_dt=0.001, road=road,
+                          damper=PolynomialMRDamper(time_constant=time_constant))
     currents = np.random.default_rng(5).uniform(0.0, 3.0, int(duration / 0.001))
     records, streamed = run(env, currents, seed=6)
     exact = episode_metrics(body_acc=records["body_acc"], deflection=records["deflection"],
@@ -56,7 +63,9 @@ def test_streamed_metrics_match_the_exact_offline_metrics_on_a_long_iso_road() -
                 "deflection_max", "stroke_hits", "current_mean", "coil_power", "duration"):
         assert streamed[key] == pytest.approx(exact[key], rel=1e-9, abs=1e-12), key
     for key in ("body_acc_wk_rms", "vdv"):
-        assert streamed[key] == pytest.approx(exact[key], rel=0.01), key
+        assert streamed[key] == pytest.approx(exact[key], rel=1e-3), key
+    if road.road_class == "F":
+        assert streamed["stroke_hits"] > 0
     # current rate: the stream counts the first step from 0 A too, over n steps
     total_variation = np.abs(np.diff(records["current"], prepend=0.0)).sum()
     assert streamed["current_rate"] == pytest.approx(total_variation / duration, rel=1e-9)

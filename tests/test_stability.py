@@ -5,7 +5,6 @@ the free response just inside and just outside the limit (linearised and nonline
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -297,13 +296,12 @@ def test_current_grid_argument() -> None:
         max_stable_sim_dt(DEFAULT, currents=[math.nan])
 
 
-def test_cached_per_model_and_fast() -> None:
+def test_cached_per_model() -> None:
+    from mr_suspension_env.stability import _cached_limit
+
     params = TABLE1.replace(sprung_mass=391.0)  # a model no other test has computed
-    start = time.perf_counter()
     first = max_stable_sim_dt(QuarterCarModel(params))
-    cold = time.perf_counter() - start
-    start = time.perf_counter()
-    for _ in range(100):
-        assert max_stable_sim_dt(QuarterCarModel(params)) == first  # an equal model: cached
-    warm = (time.perf_counter() - start) / 100
-    assert cold < 0.1 and warm < 1e-3  # measured: about 3 ms cold, 50 us warm (generous bounds)
+    hits = _cached_limit.cache_info().hits
+    for _ in range(3):
+        assert max_stable_sim_dt(QuarterCarModel(params)) == first  # an equal model...
+    assert _cached_limit.cache_info().hits == hits + 3             # ...is served by the cache

@@ -25,7 +25,8 @@ def test_make_vec_returns_the_native_vector_env() -> None:
     assert env.unwrapped.max_steps == 2000
 
 
-@pytest.mark.parametrize("num_envs, parallel", [(3, False), (PARALLEL_THRESHOLD + 5, True)])
+# 19 cars: the vectorised loops run (8 doubles an iteration) beside their scalar remainder
+@pytest.mark.parametrize("num_envs, parallel", [(19, False), (PARALLEL_THRESHOLD + 5, True)])
 def test_sub_env_i_reproduces_the_single_env_seeded_s_plus_i(num_envs: int, parallel: bool) -> None:
     seed, steps = 100, 60
     rng = np.random.default_rng(0)
@@ -42,13 +43,13 @@ def test_sub_env_i_reproduces_the_single_env_seeded_s_plus_i(num_envs: int, para
     for i in (0, 1, num_envs - 1):
         single = MRQuarterCarEnv(**KWARGS)
         obs, _ = single.reset(seed=seed + i)
-        np.testing.assert_allclose(obs, history[0][i], rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(obs, history[0][i])  # bit for bit, as documented
         for t in range(steps):
             obs, reward, _, _, info = single.step(actions[t, i])
-            np.testing.assert_allclose(obs, history[t + 1][i], rtol=1e-6, atol=1e-9)  # float32 obs
-            assert reward == pytest.approx(rewards[t][i], rel=1e-12, abs=1e-15)
+            np.testing.assert_array_equal(obs, history[t + 1][i])
+            assert reward == rewards[t][i]
             for key in (*INFO_SIGNALS, *REWARD_TERM_KEYS):
-                assert info[key] == pytest.approx(infos[t][key][i], rel=1e-12, abs=1e-15)
+                assert info[key] == infos[t][key][i], key
             assert info["clipped_actions"] == infos[t]["clipped_actions"][i]
 
 
@@ -191,25 +192,28 @@ def test_infos_are_fresh_arrays() -> None:
 
 
 def test_desynchronised_cars_match_single_cars() -> None:
-    """Cars at different periods (one restarted mid-episode) are advanced group by group; each
-    must follow exactly what a one-car simulation does with the same road and commands."""
+    """Cars at different periods (one restarted mid-episode) and idle cars advance in one kernel
+    call; each must follow exactly what a one-car simulation does with the same road and
+    commands (11 cars: the vectorised loops run, not only their scalar remainder)."""
     from mr_suspension_env.simulation import Simulation, SuspensionTask
 
     task = SuspensionTask(duration=0.5, damper=PolynomialMRDamper(time_constant=0.01))
-    batch = Simulation(task, 3)
-    singles = [Simulation(task, 1) for _ in range(3)]
-    for car in range(3):
+    n = 11
+    batch = Simulation(task, n)
+    singles = [Simulation(task, 1) for _ in range(n)]
+    for car in range(n):
         batch.reset_car(car, np.random.default_rng(car))
         singles[car].reset_car(0, np.random.default_rng(car))
-    commands = np.random.default_rng(9).uniform(0, 3, (60, 3))
+    commands = np.random.default_rng(9).uniform(0, 3, (60, n))
     for t in range(60):
         if t == 20:  # car 1 starts a new episode: from now on it is 20 periods behind
             batch.reset_car(1, np.random.default_rng(100))
             singles[1].reset_car(0, np.random.default_rng(100))
-        active = np.array([True, True, t % 3 != 0])  # and car 2 sits some periods out
+        active = np.ones(n, dtype=np.bool_)
+        active[2::4] = t % 3 != 0  # and cars 2, 6, 10 sit some periods out
         batch.command[:] = commands[t]
         obs, _ = batch.advance(active)
-        for car in range(3):
+        for car in range(n):
             if not active[car]:
                 assert np.all(obs[car] == 0.0) and np.all(batch.returns[:, car] == 0.0)
                 continue
@@ -219,3 +223,7 @@ def test_desynchronised_cars_match_single_cars() -> None:
             np.testing.assert_array_equal(batch.signals[:, car], singles[car].signals[:, 0])
             np.testing.assert_array_equal(batch.returns[:, car], singles[car].returns[:, 0])
             assert batch.step_index[car] == singles[car].step_index[0]
+        for car in range(n):  # idle periods leave the Wk states and episode totals as they were
+            np.testing.assert_array_equal(batch.streams.totals[:, car], singles[car].streams.totals[:, 0])
+            np.testing.assert_array_equal(batch.streams.wk_state[:, car],
+                                          singles[car].streams.wk_state[:, 0])
