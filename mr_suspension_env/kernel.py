@@ -7,7 +7,7 @@ Everything a period needs lives in three typed bundles (numba named tuples):
 * ``Streams``: per-car road streams and episode accumulators.
 
 Roads: each car's road height [m] and velocity [m/s] on the half-step grid t = j sim_dt / 2 is
-``table[j, :, car] + filter state``. Tabulated roads (deterministic profiles, or random roads
+``table[j, :, column of the car] + filter state``. Tabulated roads (deterministic profiles, or random roads
 without a stream) fill a column once; streamed roads (ISO 8608 by shaping filter) advance a
 two-state filter per half step from counter-based noise, so a reset costs O(1) per car and no
 memory grows with the episode. Cars at different periods advance in the same call.
@@ -108,7 +108,8 @@ class Streams(NamedTuple):
     road_state: NDArray[np.float64]    # (2, n) shaping-filter height [m] and velocity [m/s]
     road_coefficients: NDArray[np.float64]  # (7, n) packed filter coefficients (0: no stream)
     road_key: NDArray[np.uint64]       # (n,) noise key of each car's stream
-    road_table: NDArray[np.float64]    # (rows, 2, n) tabulated heights and velocities
+    road_table: NDArray[np.float64]    # (rows, 2, columns) tabulated heights and velocities
+    road_column: NDArray[np.intp]      # (n,) each car's table column (0: zeros)
     road_window: NDArray[np.float64]   # (2 substeps + 1, 2, n) the table over the coming period
     scratch: NDArray[np.float64]       # (4, n) body_acc, tire force, deflection, current of a step
     wk_state: NDArray[np.float64]      # (2 N_WK_SECTIONS, n) Wk filter states
@@ -116,18 +117,17 @@ class Streams(NamedTuple):
 
 
 @njit(cache=True)
-def _fill_window(table: NDArray[np.float64], window: NDArray[np.float64],
-                 period: NDArray[np.int64], n_sub: int, lo: int, hi: int) -> None:
-    """Copy each car's tabulated road over its coming period (half-steps 0 .. 2 n_sub) into
-    ``window`` (2 n_sub + 1, 2, n): the RK4 loop then reads contiguous rows although the cars
-    may be at different periods."""
-    last = table.shape[0] - 1
+def _fill_window(table: NDArray[np.float64], column: NDArray[np.intp],
+                 window: NDArray[np.float64], period: NDArray[np.int64], n_sub: int, lo: int,
+                 hi: int) -> None:
+    """Copy each car's tabulated road (its table ``column``) over its coming period (half-steps
+    0 .. 2 n_sub) into ``window`` (2 n_sub + 1, 2, n): the RK4 loop then reads contiguous rows
+    although the cars may be at different periods and share columns."""
     for j in range(2 * n_sub + 1):
         for i in range(lo, hi):
             row = 2 * period[i] * n_sub + j
-            r = row if row < last else last
-            window[j, 0, i] = table[r, 0, i]
-            window[j, 1, i] = table[r, 1, i]
+            window[j, 0, i] = table[row, 0, column[i]]
+            window[j, 1, i] = table[row, 1, column[i]]
 
 
 @njit(cache=True, inline="always")
@@ -247,7 +247,7 @@ def advance_block(plant: Plant, cars: Cars, streams: Streams, lo: int, hi: int) 
     idle, kept_wk, kept_totals = _keep_idle(active, wk, totals, lo, hi)
     window = streams.road_window
     if streams.road_table.shape[0] > 1:  # (a single row of zeros: every road is streamed)
-        _fill_window(streams.road_table, window, period, n_sub, lo, hi)
+        _fill_window(streams.road_table, streams.road_column, window, period, n_sub, lo, hi)
     # Unsigned loop indices: numba then emits no negative-index wraparound, which would keep
     # LLVM from vectorising the loops over cars.
     first = np.uint64(lo)

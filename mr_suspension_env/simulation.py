@@ -254,9 +254,9 @@ class Simulation:
     read them, and write only ``cars.command`` (the current [A] held over the next period).
     Resetting a car costs O(1) for streamed roads (ISO 8608 by shaping filter): nothing of
     the episode's length is drawn, stored or scanned, and with only such roads the memory is
-    O(n). Other roads are tabulated per car on the half-step grid, (n_samples, 2, n):
-    deterministic profiles once, at construction; a random road without a stream
-    (``ISO8608(method="harmonic")``, user roads) at every reset of its car.
+    O(n). Other roads are tabulated on the half-step grid, one column per distinct
+    deterministic profile (sampled once, shared by its cars) and one per car with a random road
+    without a stream (``ISO8608(method="harmonic")``, user roads; refilled at its resets).
     """
 
     def __init__(self, task: SuspensionTask, n: int, max_periods: int | None = None,
@@ -280,16 +280,18 @@ class Simulation:
             observation_index=task.observation_index)
         self._half_step = 0.5 * task.sim_dt
         self._tabulated: list[Road | None] = [None] * n  # the road in each car's table column
+        self._shared: dict[Road, int] = {}  # column of each deterministic road (cars share it)
+        self._private: dict[int, int] = {}  # column of a car whose random road is tabulated
         self.streams = Streams(
             road_state=np.zeros((2, n)), road_coefficients=np.zeros((N_FILTER_COEFFS, n)),
-            road_key=np.zeros(n, dtype=np.uint64), road_table=np.zeros((1, 2, n)),
+            road_key=np.zeros(n, dtype=np.uint64), road_table=np.zeros((1, 2, 1)),
+            road_column=np.zeros(n, dtype=np.intp),
             road_window=np.zeros((2 * task.n_sub + 1, 2, n)), scratch=np.zeros((4, n)),
             wk_state=np.zeros((2 * N_WK_SECTIONS, n)), totals=np.zeros((N_TOTALS, n)))
         # streamed roads: each car's filter coefficients and start factor, looked up once
         self._streamed = np.zeros(n, dtype=np.bool_)
         self._coefficients = np.zeros((N_FILTER_COEFFS, n))
         self._start_factors = np.zeros((3, n))
-        samples: dict[Road, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
         for car in range(n):
             road = task.road_for(car)
             if _streamed(road):
@@ -297,9 +299,7 @@ class Simulation:
                 self._coefficients[:, car] = road.filter_coefficients(self._half_step)
                 self._start_factors[:, car] = road.start_factor
             elif not road.is_random:  # deterministic profiles: sampled once, at construction
-                if road not in samples:
-                    samples[road] = self._samples(road.realise(None, task.duration))
-                self._tabulate(car, road, samples[road])
+                self._tabulate(car, road)
         self._over = np.zeros(n, dtype=np.bool_)  # cars whose episode has ended
         self._n_over = 0
         self._block: Callable[..., int] | None = None  # the compiled kernel for these bundles
@@ -316,20 +316,40 @@ class Simulation:
         """Heights [m] and velocities [m/s] of a realisation on the episode's half-step grid."""
         return realisation.sample(0.0, self._half_step, self.task.n_samples)
 
-    def _tabulate(self, car: int, road: Road | None,
-                  samples: tuple[NDArray[np.float64], NDArray[np.float64]] | None) -> None:
-        """Write ``samples`` of ``road`` into car ``car``'s table column (None: zeros); the
-        table grows to the episode's samples the first time a car needs it."""
-        table = self.streams.road_table
-        if samples is None:
-            if table.shape[0] > 1:
-                table[:, :, car] = 0.0
+    def _tabulate(self, car: int, road: Road | None, rng: np.random.Generator | None = None) -> None:
+        """Point car ``car`` at a table column holding ``road`` (None: column 0, zeros).
+
+        A deterministic road is sampled once into a column shared by every car on it; a
+        random one gets a new realisation from ``rng`` in the car's own column. The table holds
+        the episode's half-step samples per column, (n_samples, 2, columns): memory grows with
+        the distinct tabulated roads, not with the cars."""
+        if road is None:
+            column = 0
+        elif road.is_random:
+            column = self._private.setdefault(car, self._new_column())
+            self._fill(column, road.realise(rng, self.task.duration,
+                                            sample_interval=self._half_step))
+        elif road in self._shared:
+            column = self._shared[road]
         else:
-            if table.shape[0] == 1:
-                table = np.zeros((self.task.n_samples, 2, self.n))
-                self.streams = self.streams._replace(road_table=table)
-            table[:, 0, car], table[:, 1, car] = samples
+            column = self._shared[road] = self._new_column()
+            self._fill(column, road.realise(None, self.task.duration))
+        self.streams.road_column[car] = column
         self._tabulated[car] = road
+
+    def _new_column(self) -> int:
+        """Append a zero column to the road table (the first also gives it its rows)."""
+        table = self.streams.road_table
+        rows = self.task.n_samples
+        grown = np.zeros((rows, 2, table.shape[2] + 1))
+        if table.shape[0] == rows:
+            grown[:, :, :-1] = table
+        self.streams = self.streams._replace(road_table=grown)
+        return table.shape[2]
+
+    def _fill(self, column: int, realisation: RoadRealisation) -> None:
+        table = self.streams.road_table
+        table[:, 0, column], table[:, 1, column] = self._samples(realisation)
 
     # ------------------------------------------------------------------ episodes
 
@@ -358,14 +378,11 @@ class Simulation:
             if streamed[k]:  # the draws only; the rest is vectorised below
                 keys[k], eta[0, k], eta[1, k] = stream_draws(rng)
                 if self._tabulated[car] is not None:
-                    self._tabulate(car, None, None)
+                    self._tabulate(car, None)
                 continue
             profile = task.road_for(car) if road is None else road
-            if profile.is_random:  # a new realisation in the car's column
-                self._tabulate(car, profile, self._samples(
-                    profile.realise(rng, task.duration, sample_interval=h)))
-            elif self._tabulated[car] != profile:
-                self._tabulate(car, profile, self._samples(profile.realise(None, task.duration)))
+            if profile.is_random or self._tabulated[car] != profile:
+                self._tabulate(car, profile, rng)  # (random: a new realisation)
         streams = self.streams  # the table may have grown
         on = cars[streamed]
         streams.road_key[cars] = keys
@@ -377,8 +394,9 @@ class Simulation:
             streams.road_state[1, on] = f[1] * e[0] + f[2] * e[1]
             streams.road_coefficients[:, on] = coefficients[:, streamed]
         streams = self.streams
-        start_height = streams.road_table[0, 0, cars] + streams.road_state[0, cars]
-        start_velocity = streams.road_table[0, 1, cars] + streams.road_state[1, cars]
+        columns = streams.road_column[cars]
+        start_height = streams.road_table[0, 0, columns] + streams.road_state[0, cars]
+        start_velocity = streams.road_table[0, 1, columns] + streams.road_state[1, cars]
         c = self.cars
         c.state[:, cars] = task.model.initial_state(cars.size, start_height)
         c.command[cars] = 0.0

@@ -34,7 +34,7 @@ def make_sim(n: int = 1, seed: int = 0, **task_kwargs) -> Simulation:
 
 def road_samples(sim: Simulation, car: int) -> np.ndarray:
     """(n_samples, 2) heights and velocities of a tabulated road car on the half-step grid."""
-    return sim.streams.road_table[:, :, car]
+    return sim.streams.road_table[:, :, sim.streams.road_column[car]]
 
 
 def slowest_time_constant(p: QuarterCarParams, c: float) -> float:

@@ -227,3 +227,25 @@ def test_desynchronised_cars_match_single_cars() -> None:
             np.testing.assert_array_equal(batch.streams.totals[:, car], singles[car].streams.totals[:, 0])
             np.testing.assert_array_equal(batch.streams.wk_state[:, car],
                                           singles[car].streams.wk_state[:, 0])
+
+
+def test_tabulated_roads_take_a_column_per_distinct_road_not_per_car() -> None:
+    """Streamed cars read no table; cars on equal deterministic roads share one column; a
+    random road without a stream has its own: memory grows with the roads, not the cars."""
+    from mr_suspension_env.roads import Bump, ISO8608, Sine
+
+    sine, bump = Sine(0.01, 2.0), Bump(height=0.05)
+    roads = [ISO8608("C", 20.0)] * 5 + [sine] * 3 + [bump] + [ISO8608("C", 20.0, method="harmonic")]
+    vec = MRQuarterCarVectorEnv(len(roads), road=roads, duration=0.5)
+    vec.reset(seed=0)
+    streams = vec._sim.streams
+    assert streams.road_table.shape[2] == 4  # zeros, the sine, the bump, the harmonic car's
+    assert len(set(streams.road_column[5:8].tolist())) == 1 and set(streams.road_column[:5]) == {0}
+    obs_height = []
+    for _ in range(50):
+        _, _, _, _, info = vec.step(np.zeros((len(roads), 1), np.float32))
+        obs_height.append(info["road_height"].copy())
+    t = (np.arange(50) + 1) * vec.control_dt
+    for car in (5, 7):  # cars sharing the column meet the sine exactly
+        np.testing.assert_allclose(np.array(obs_height)[:, car], sine.height(t), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(np.array(obs_height)[:, 8], bump.height(t), rtol=0, atol=1e-15)
