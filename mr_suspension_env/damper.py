@@ -64,23 +64,31 @@ TABLE_SIZE = 2 * N_COEFFS + 5
 
 
 @njit(cache=True, inline="always")
-def damper_parts(v: float, table: NDArray[np.float64]) -> tuple[float, float, float, float]:
-    """A(v), B(v), dA/dv, dB/dv of F = A + I B: eq. (3), continued linearly beyond +-v_fit.
-
-    (10) dF/dv = dA/dv + I dB/dv,   (11) dF/dI = B(v). Estrin's scheme (a shorter chain of
-    dependent operations than Horner's, which matters inside RK4) and selects instead of
-    branches, so that batch loops vectorise.
-    """
+def _fitted(v: float, table: NDArray[np.float64]) -> tuple[float, float, float, float, float]:
+    """(edge, e2, beyond, A(edge), B(edge)): v clamped to [-v_fit, v_fit], its square, the
+    excess beyond the fitted range (0 inside) and eq. (3)'s polynomials at the clamped value.
+    Estrin's scheme (a shorter chain of dependent operations than Horner's, which matters
+    inside RK4) and selects instead of branches, so that batch loops vectorise."""
     v_fit = table[_V_FIT]
-    edge = v if v < v_fit else v_fit          # clamp to [-v_fit, v_fit]
+    edge = v if v < v_fit else v_fit
     edge = edge if edge > -v_fit else -v_fit
-    beyond = v - edge                         # 0 inside the fitted range
     e2 = edge * edge
     e4 = e2 * e2
     a_val = ((table[0] + table[1] * edge) + e2 * (table[2] + table[3] * edge)
              + e4 * ((table[4] + table[5] * edge) + e2 * table[6]))
     b_val = ((table[7] + table[8] * edge) + e2 * (table[9] + table[10] * edge)
              + e4 * ((table[11] + table[12] * edge) + e2 * table[13]))
+    return edge, e2, v - edge, a_val, b_val
+
+
+@njit(cache=True, inline="always")
+def damper_parts(v: float, table: NDArray[np.float64]) -> tuple[float, float, float, float]:
+    """A(v), B(v), dA/dv, dB/dv of F = A + I B: eq. (3), continued linearly beyond +-v_fit.
+
+    (10) dF/dv = dA/dv + I dB/dv,   (11) dF/dI = B(v).
+    """
+    edge, e2, beyond, a_val, b_val = _fitted(v, table)
+    e4 = e2 * e2
     a_slope = ((table[1] + 2.0 * table[2] * edge) + e2 * (3.0 * table[3] + 4.0 * table[4] * edge)
                + e4 * (5.0 * table[5] + 6.0 * table[6] * edge))
     b_slope = ((table[8] + 2.0 * table[9] * edge) + e2 * (3.0 * table[10] + 4.0 * table[11] * edge)
@@ -93,17 +101,8 @@ def damper_force(v: float, current: float, table: NDArray[np.float64]) -> float:
     """F(v, I) [N], eq. (3), continued linearly beyond +-v_fit: ``damper_parts``' force with
     the continuation's slopes read from the table (constants), so the dynamics evaluate two
     polynomials instead of four."""
-    v_fit = table[_V_FIT]
-    edge = v if v < v_fit else v_fit          # clamp to [-v_fit, v_fit]
-    edge = edge if edge > -v_fit else -v_fit
-    beyond = v - edge                         # 0 inside the fitted range
+    _, _, beyond, a_val, b_val = _fitted(v, table)
     high = v > 0.0
-    e2 = edge * edge
-    e4 = e2 * e2
-    a_val = ((table[0] + table[1] * edge) + e2 * (table[2] + table[3] * edge)
-             + e4 * ((table[4] + table[5] * edge) + e2 * table[6]))
-    b_val = ((table[7] + table[8] * edge) + e2 * (table[9] + table[10] * edge)
-             + e4 * ((table[11] + table[12] * edge) + e2 * table[13]))
     a_slope = table[_A_SLOPE_HI] if high else table[_A_SLOPE_LO]
     b_slope = table[_B_SLOPE_HI] if high else table[_B_SLOPE_LO]
     return (a_val + a_slope * beyond) + current * (b_val + b_slope * beyond)
