@@ -20,6 +20,7 @@ from .base import Controller, EnvDescription, check_gain, describe_env
 from .groundhook import DEFAULT_GROUNDHOOK_C_GND, GroundhookController
 from .hybrid import DEFAULT_HYBRID_ALPHA, DEFAULT_HYBRID_GAIN, HybridController
 from .lqr import DEFAULT_LQR_WEIGHTS, ClippedLQRController, LQRDesign, lqr_design
+from .open_loop import OpenLoopPolicy
 from .passive import DEFAULT_PASSIVE_CURRENT, PassiveController
 from .sensitivity import (
     DEFAULT_SENSITIVITY_LEAK,
@@ -41,7 +42,7 @@ __all__ = [
     "Controller", "EnvDescription", "describe_env", "check_gain",
     "PassiveController", "SkyhookController", "SensitivityController",
     "GroundhookController", "HybridController", "ADDController", "SHADDController",
-    "ClippedLQRController", "LQRDesign", "lqr_design",
+    "ClippedLQRController", "LQRDesign", "lqr_design", "OpenLoopPolicy",
     "sensitivity_step", "sensitivity_closed_loop_rhs", "sensitivity_equilibrium",
     "sensitivity_closed_loop_jacobian", "ClosedLoopLinearisation",
     "DEFAULT_PASSIVE_CURRENT", "PAPER_SKYHOOK_C_SKY", "DEFAULT_SKYHOOK_C_SKY",
