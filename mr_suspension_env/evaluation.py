@@ -6,8 +6,8 @@ controllers of the ``controllers`` package and SB3 models alike. It is built by 
 the env, ``make_policy(env) -> policy``, so that it can read the env's public description.
 
 Seeds: every road case and seed index maps to one road-realisation seed, the same for every
-policy. Evaluation seeds start at ``EVALUATION_SEED_BASE``; tuning and training use seeds below
-``TRAINING_SEED_LIMIT``, so the two never overlap.
+policy. Evaluation seeds come from the benchmark range of the seed plan
+(:mod:`mr_suspension_env.seeds`), disjoint from the tuning and training seeds.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .roads import ISO8608, Bump, Chirp, Road
+from .seeds import EVALUATION_SEED_BASE, TRAINING_SEED_LIMIT, evaluation_seed
 
 __all__ = [
     "Policy",
@@ -35,10 +36,6 @@ __all__ = [
     "summarise",
 ]
 
-#: Evaluation road seeds are EVALUATION_SEED_BASE + 1000 * case + k (k-th seed of a case).
-EVALUATION_SEED_BASE = 10_000_000
-#: Seeds of tuning and training roads must stay below this.
-TRAINING_SEED_LIMIT = 1_000_000
 
 
 class Policy(Protocol):
@@ -85,13 +82,6 @@ ROAD_SUITE: tuple[RoadCase, ...] = (
 ROAD_CASES: dict[str, RoadCase] = {case.name: case for case in ROAD_SUITE}
 #: A small suite for smoke runs.
 QUICK_SUITE: tuple[RoadCase, ...] = tuple(ROAD_CASES[name] for name in ("iso-C-72", "bump-50mm"))
-
-
-def evaluation_seed(case_index: int, k: int) -> int:
-    """The road seed of the k-th evaluation run of suite case ``case_index``."""
-    if not 0 <= k < 1000:
-        raise ValueError(f"at most 1000 seeds per road case, got index {k}")
-    return EVALUATION_SEED_BASE + 1000 * case_index + k
 
 
 @dataclass
