@@ -49,24 +49,12 @@ TABLE_METRICS = ("body_acc_wk_rms", "body_acc_rms", "vdv", "dlc", "deflection_rm
 
 
 def policy_factories(agent: Path | None = DEFAULT_AGENT) -> dict[str, Callable[[Any], Any]]:
-    """name -> factory(env) of every policy of the benchmark (the SB3 agent if its files exist)."""
+    """name -> factory(env) of every policy of the benchmark: every controller of
+    ``controllers.registry`` with its default gains, and the SB3 agent if its files exist."""
     import controllers as c
 
-    factories: dict[str, Callable[[Any], Any]] = {
-        "passive-0A": lambda env: c.PassiveController(env, current=0.0),
-        "passive-1A": lambda env: c.PassiveController(env, current=1.0),
-        "passive-3A": lambda env: c.PassiveController(env, current=3.0),
-        "skyhook": lambda env: c.SkyhookController(env),
-        "skyhook-paper": lambda env: c.SkyhookController(env, c_sky=c.PAPER_SKYHOOK_C_SKY),
-        "skyhook-on-off": lambda env: c.SkyhookController(env, mode="on_off"),
-        "groundhook": lambda env: c.GroundhookController(env),
-        "hybrid": lambda env: c.HybridController(env),
-        "add": lambda env: c.ADDController(env),
-        "sh-add": lambda env: c.SHADDController(env),
-        "clipped-lqr": lambda env: c.ClippedLQRController(env),
-        "sensitivity": lambda env: c.SensitivityController(env),
-        "sensitivity-paper": lambda env: c.SensitivityController(env, mu1=c.PAPER_SENSITIVITY_MU1, mu2=c.PAPER_SENSITIVITY_MU2),
-    }
+    factories: dict[str, Callable[[Any], Any]] = {name: spec.factory()
+                                                  for name, spec in c.registry.REGISTRY.items()}
     if agent is not None and (Path(agent) / "model.zip").exists() and _have_sb3():
         factories["sac-agent"] = lambda env: c.SB3AgentPolicy(env, path=Path(agent))
     return factories

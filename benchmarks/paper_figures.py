@@ -57,13 +57,15 @@ COMFORT_BAND = (4.0, 8.0)    # ISO 2631: most sensitive range of vertical vibrat
 
 
 def _policies() -> dict[str, Callable[..., Callable[[Any], Any]]]:
-    import controllers as c
+    """The paper's three laws with the paper's gains (from ``controllers.registry``), as
+    ``gains -> make_policy(env)``; the sensitivity law's ``nominal`` is its ``nominal_params``."""
+    from controllers import registry
 
     return {
-        "passive": lambda current=0.0: (lambda env: c.PassiveController(env, current=current)),
-        "skyhook": lambda c_sky=c.PAPER_SKYHOOK_C_SKY: (lambda env: c.SkyhookController(env, c_sky=c_sky)),
-        "sensitivity": lambda mu1=c.PAPER_SENSITIVITY_MU1, mu2=c.PAPER_SENSITIVITY_MU2, nominal=None: (
-            lambda env: c.SensitivityController(env, mu1=mu1, mu2=mu2, nominal_params=nominal)),
+        "passive": registry.get("passive-0A").factory,
+        "skyhook": registry.get("skyhook-paper").factory,
+        "sensitivity": lambda nominal=None, **gains: registry.factory("sensitivity-paper",
+                                                                      nominal_params=nominal, **gains),
     }
 
 

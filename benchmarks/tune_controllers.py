@@ -3,9 +3,10 @@
 The procedure (rerunnable, deterministic):
 
 * training roads: ISO 8608 classes B, C and D at 10, 20 and 30 m/s, ``--seeds`` realisations
-  each, road seeds ``TUNING_SEED_BASE + ...`` (below TRAINING_SEED_LIMIT, so disjoint from every
-  evaluation seed of the benchmark);
-* for each controller, a grid over its gains (GRIDS); each grid point drives all training roads
+  each, road seeds from the tuning range of the seed plan (``mr_suspension_env.seeds.tuning_seed``,
+  disjoint from every training and evaluation seed);
+* for each controller, a grid over its gains (``spec.grid`` of ``controllers.registry``: GRIDS);
+  each grid point drives all training roads
   in one vector env with the default env settings (5 ms control, 10 s episodes);
 * score: the mean over roads of a_w / a_w(passive 0 A) (ISO 2631-1 Wk-weighted RMS body
   acceleration); constraint: the mean over roads of DLC / DLC(passive 0 A) <= 1 (road holding no
@@ -33,69 +34,39 @@ if not __package__:  # run by path: the relative imports below need the package
 import argparse
 import itertools
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from mr_suspension_env.evaluation import TRAINING_SEED_LIMIT, RoadCase, evaluate_policy_on_suite
+from controllers import registry
+from mr_suspension_env.evaluation import RoadCase, evaluate_policy_on_suite
 from mr_suspension_env.roads import ISO8608
+from mr_suspension_env.seeds import TUNING_SEED_BASE, tuning_seed
 
 from .compare_policies import BENCHMARK_OBSERVATION
 from .reporting import add_output_arguments, markdown_table, output_folder, provenance, write_atomic, write_json
 
-TUNING_SEED_BASE = 500_000
 TRAINING_ROADS: tuple[RoadCase, ...] = tuple(
     RoadCase(f"train-iso-{c}-{int(v)}", ISO8608(c, speed=v), f"ISO 8608 class {c} at {v:g} m/s")
     for c in "BCD" for v in (10.0, 20.0, 30.0))
 
-#: Gains searched per controller (keyword -> values); the product of the values is searched.
-GRIDS: dict[str, dict[str, Sequence[Any]]] = {
-    "skyhook": {"c_sky": (250.0, 500.0, 1000.0, 1500.0, 2000.0, 3000.0, 4000.0, 6000.0, 8000.0)},
-    "groundhook": {"c_gnd": (100.0, 250.0, 500.0, 1000.0, 1500.0, 2000.0, 3000.0)},
-    "hybrid": {"gain": (500.0, 1000.0, 2000.0, 4000.0, 8000.0), "alpha": (0.25, 0.5, 0.75, 0.9, 1.0)},
-    "sh-add": {"alpha": (0.01, 0.02, 0.044, 0.08, 0.15, 0.3, 0.6, 1.2)},
-    "clipped-lqr": {"deflection": (1.0, 10.0, 1e2, 1e3, 1e4), "tire_deflection": (1.0, 10.0, 1e2, 1e3, 1e4, 1e5)},
-    # mu1 from the paper's 0.5 up: with mu1 = mu2 = 0 the current never leaves 0 A and the law
-    # is switched off, and on these roads comfort only improves as the law is weakened towards
-    # that (passive 0 A), so the optimum sits at the grid's lower edge by construction
-    "sensitivity": {"mu1": (0.5, 5.0, 50.0, 500.0), "mu2": (0.0, 5.0, 25.0, 100.0, 400.0),
-                    "velocity": ("signed", "absolute")},
-}
-
-
-def _factory(name: str, gains: dict[str, Any]) -> Callable[[Any], Any]:
-    import controllers as c
-
-    if name == "passive":
-        return lambda env: c.PassiveController(env, current=0.0)
-    if name == "skyhook":
-        return lambda env: c.SkyhookController(env, **gains)
-    if name == "groundhook":
-        return lambda env: c.GroundhookController(env, **gains)
-    if name == "hybrid":
-        return lambda env: c.HybridController(env, **gains)
-    if name == "sh-add":
-        return lambda env: c.SHADDController(env, **gains)
-    if name == "clipped-lqr":
-        weights = {"body_acc": 1.0, "force": 0.0, **gains}
-        return lambda env: c.ClippedLQRController(env, weights=weights)
-    if name == "sensitivity":
-        return lambda env: c.SensitivityController(env, **gains)
-    raise ValueError(f"unknown controller {name!r}")
+#: Gains searched per controller (keyword -> values; the product of the values is searched): the
+#: grids of the registry's tuned controllers.
+GRIDS: dict[str, dict[str, Sequence[Any]]] = {name: dict(spec.grid) for name, spec in registry.REGISTRY.items()
+                                              if spec.grid is not None}
+#: The reference every score is relative to.
+REFERENCE = "passive-0A"
 
 
 def tuning_seeds(n_seeds: int) -> np.ndarray:
-    seeds = np.array([[TUNING_SEED_BASE + 1000 * c + k for k in range(n_seeds)]
-                      for c in range(len(TRAINING_ROADS))])
-    if seeds.max() >= TRAINING_SEED_LIMIT:
-        raise ValueError("tuning seeds must stay below TRAINING_SEED_LIMIT")
-    return seeds
+    """Road seeds (n_roads, n_seeds) of the tuning roads, from the seed plan's tuning range."""
+    return np.array([[tuning_seed(c, k) for k in range(n_seeds)] for c in range(len(TRAINING_ROADS))])
 
 
 def score(name: str, gains: dict[str, Any], n_seeds: int) -> tuple[np.ndarray, np.ndarray]:
     """Mean a_w and DLC per training road (over the seeds)."""
-    result = evaluate_policy_on_suite(_factory(name, gains), name=name, cases=TRAINING_ROADS,
+    result = evaluate_policy_on_suite(registry.factory(name, **gains), name=name, cases=TRAINING_ROADS,
                                       n_seeds=n_seeds, seeds=tuning_seeds(n_seeds),
                                       env_kwargs={"observation": BENCHMARK_OBSERVATION})
     return (result.metrics["body_acc_wk_rms"].astype(float).mean(axis=1),
@@ -103,7 +74,7 @@ def score(name: str, gains: dict[str, Any], n_seeds: int) -> tuple[np.ndarray, n
 
 
 def tune(names: Sequence[str], n_seeds: int) -> dict[str, Any]:
-    ref_aw, ref_dlc = score("passive", {}, n_seeds)
+    ref_aw, ref_dlc = score(REFERENCE, {}, n_seeds)
     out: dict[str, Any] = {"reference": {"a_w": ref_aw.tolist(), "dlc": ref_dlc.tolist()}, "controllers": {}}
     for name in names:
         grid = GRIDS[name]

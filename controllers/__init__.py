@@ -56,6 +56,7 @@ CONTROLLERS = {cls.__name__: cls for cls in (
     PassiveController, SkyhookController, SensitivityController, GroundhookController,
     HybridController, ADDController, SHADDController, ClippedLQRController)}
 __all__.append("CONTROLLERS")
+from . import registry  # noqa: E402  (the named controllers: controllers.registry.get(name))
 
 # The SB3 agent as a policy of the same API (stable-baselines3 is imported only when an agent
 # is loaded: install the "rl" extra for it).

@@ -1,0 +1,159 @@
+"""The controller registry: every named controller of the benchmark, the tuner, the paper figures
+and the trainer, in one place.
+
+A :class:`ControllerSpec` names a law with fixed settings (``"skyhook-paper"`` is the skyhook law
+with the paper's gain): ``spec.make(env, **gains)`` builds it, the given gains overriding the
+spec's defaults; ``spec.factory(**gains)`` is the one-argument ``make_policy(env)`` that
+``evaluate_policy_on_suite`` takes. ``spec.grid`` is the tuner's search grid (None: not tuned),
+``spec.preview`` whether the policy reads the road ahead (a preview observation), so a benchmark
+can build the env it needs and report it beside the laws that do not.
+
+``get(name)`` raises a ``KeyError`` listing the known names; a gain the law does not take raises a
+``TypeError`` listing the gains it does. New controllers join with :func:`register` (their
+module calls it once, or an entry is added to ``_builtin``).
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any
+
+from .add import ADDController
+from .groundhook import GroundhookController
+from .hybrid import HybridController
+from .lqr import DEFAULT_LQR_WEIGHTS, ClippedLQRController
+from .passive import PassiveController
+from .sensitivity import PAPER_SENSITIVITY_MU1, PAPER_SENSITIVITY_MU2, SensitivityController
+from .sh_add import SHADDController
+from .skyhook import PAPER_SKYHOOK_C_SKY, SkyhookController
+
+__all__ = ["ControllerSpec", "PolicyFactory", "REGISTRY", "register", "get", "names", "factory",
+           "CLASSICAL"]
+
+#: ``make_policy(env) -> policy`` (the argument of ``evaluate_policy_on_suite``).
+PolicyFactory = Callable[[Any], Any]
+#: ``build(env, **gains) -> policy``.
+ControllerBuilder = Callable[..., Any]
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """A named controller: ``build(env, **gains)`` with ``default_gains``; ``gains`` names every
+    keyword ``build`` takes (None: read from ``law``'s keyword-only constructor arguments)."""
+
+    name: str
+    law: type
+    description: str
+    default_gains: Mapping[str, Any] = field(default_factory=dict)
+    grid: Mapping[str, Sequence[Any]] | None = None
+    preview: bool = False
+    build: ControllerBuilder | None = None
+    gains: tuple[str, ...] | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "default_gains", MappingProxyType(dict(self.default_gains)))
+        if self.grid is not None:
+            object.__setattr__(self, "grid", MappingProxyType({k: tuple(v) for k, v in self.grid.items()}))
+        if self.gains is None:
+            keywords = tuple(name for name, p in inspect.signature(self.law).parameters.items()
+                             if p.kind is inspect.Parameter.KEYWORD_ONLY)
+            object.__setattr__(self, "gains", keywords)
+        self._check(dict(self.default_gains))
+        self._check(dict(self.grid or {}))
+
+    def _check(self, gains: Mapping[str, Any]) -> None:
+        unknown = sorted(set(gains) - set(self.gains or ()))
+        if unknown:
+            raise TypeError(f"controller {self.name!r} takes the gains {list(self.gains or ())}, "
+                            f"not {unknown}")
+
+    def make(self, env: Any, **gains: Any) -> Any:
+        """The policy on ``env``: the defaults, overridden by ``gains``."""
+        self._check(gains)
+        merged = {**self.default_gains, **gains}
+        return (self.build or self.law)(env, **merged)
+
+    def factory(self, **gains: Any) -> PolicyFactory:
+        """``make_policy(env)`` with these gains (checked now, not at the first call)."""
+        self._check(gains)
+        return lambda env: self.make(env, **gains)
+
+
+REGISTRY: dict[str, ControllerSpec] = {}
+
+
+def register(spec: ControllerSpec) -> ControllerSpec:
+    """Add ``spec`` under its name; a name already taken raises ``ValueError``."""
+    if spec.name in REGISTRY:
+        raise ValueError(f"controller name {spec.name!r} is already registered")
+    REGISTRY[spec.name] = spec
+    return spec
+
+
+def get(name: str) -> ControllerSpec:
+    """The spec registered as ``name``; an unknown name raises ``KeyError`` listing the known ones."""
+    try:
+        return REGISTRY[name]
+    except KeyError:
+        raise KeyError(f"unknown controller {name!r}; known: {names()}") from None
+
+
+def names(*, preview: bool | None = None) -> list[str]:
+    """Registered names in registration order (only those with ``spec.preview == preview`` if given)."""
+    return [n for n, s in REGISTRY.items() if preview is None or s.preview == preview]
+
+
+def factory(name: str, **gains: Any) -> PolicyFactory:
+    """``get(name).factory(**gains)``."""
+    return get(name).factory(**gains)
+
+
+def _clipped_lqr(env: Any, **weights: float) -> ClippedLQRController:
+    """The clipped LQR with ``weights`` (per LQR cost term) over DEFAULT_LQR_WEIGHTS."""
+    return ClippedLQRController(env, weights={**DEFAULT_LQR_WEIGHTS, **weights})
+
+
+def _builtin() -> None:
+    for current in (0, 1, 3):
+        register(ControllerSpec(f"passive-{current}A", PassiveController,
+                                f"constant {current} A (the MR damper as a passive one)",
+                                {"current": float(current)}))
+    register(ControllerSpec(
+        "skyhook", SkyhookController, "continuous skyhook, tuned gain",
+        grid={"c_sky": (250.0, 500.0, 1000.0, 1500.0, 2000.0, 3000.0, 4000.0, 6000.0, 8000.0)}))
+    register(ControllerSpec("skyhook-paper", SkyhookController, "continuous skyhook, the paper's gain",
+                            {"c_sky": PAPER_SKYHOOK_C_SKY}))
+    register(ControllerSpec("skyhook-on-off", SkyhookController, "on-off skyhook, tuned gain",
+                            {"mode": "on_off"}))
+    register(ControllerSpec("groundhook", GroundhookController, "continuous groundhook, tuned gain",
+                            grid={"c_gnd": (100.0, 250.0, 500.0, 1000.0, 1500.0, 2000.0, 3000.0)}))
+    register(ControllerSpec("hybrid", HybridController, "skyhook-groundhook blend, tuned",
+                            grid={"gain": (500.0, 1000.0, 2000.0, 4000.0, 8000.0),
+                                  "alpha": (0.25, 0.5, 0.75, 0.9, 1.0)}))
+    register(ControllerSpec("add", ADDController, "acceleration-driven damper (on-off)"))
+    register(ControllerSpec("sh-add", SHADDController, "mixed skyhook-ADD, tuned",
+                            grid={"alpha": (0.01, 0.02, 0.044, 0.08, 0.15, 0.3, 0.6, 1.2)}))
+    register(ControllerSpec(
+        "clipped-lqr", ClippedLQRController, "LQR of the linearised car, clipped to the damper, tuned",
+        grid={"deflection": (1.0, 10.0, 1e2, 1e3, 1e4),
+              "tire_deflection": (1.0, 10.0, 1e2, 1e3, 1e4, 1e5)},
+        build=_clipped_lqr, gains=tuple(DEFAULT_LQR_WEIGHTS)))
+    # mu1 from the paper's 0.5 up: with mu1 = mu2 = 0 the current never leaves 0 A and the law is
+    # switched off, and on these roads comfort only improves as the law is weakened towards that
+    # (passive 0 A), so the optimum sits at the grid's lower edge by construction
+    register(ControllerSpec("sensitivity", SensitivityController, "the paper's sensitivity law, tuned",
+                            grid={"mu1": (0.5, 5.0, 50.0, 500.0), "mu2": (0.0, 5.0, 25.0, 100.0, 400.0),
+                                  "velocity": ("signed", "absolute")}))
+    register(ControllerSpec("sensitivity-paper", SensitivityController,
+                            "the paper's sensitivity law, the paper's gains",
+                            {"mu1": PAPER_SENSITIVITY_MU1, "mu2": PAPER_SENSITIVITY_MU2}))
+
+
+_builtin()
+
+#: The classical feedback laws with their tuned defaults (passive settings and paper-gain variants
+#: excluded): the trainer's held-out comparison and warm-start demonstrators.
+CLASSICAL: tuple[str, ...] = ("skyhook", "groundhook", "hybrid", "add", "sh-add", "sensitivity", "clipped-lqr")
