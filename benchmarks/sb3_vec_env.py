@@ -18,11 +18,12 @@ simulation of ``num_envs`` cars with SB3's conventions:
   the reset that followed, exactly like the single env's final info;
 * the spaces are the single-env spaces.
 
-**Action rescaling.** The agent acts in ``Box(-1, 1, (1,), float32)``; the adapter maps an
-action a linearly to the current I = (a + 1) / 2 * I_max [A] (I_max = 3 A: -1 -> 0 A,
-0 -> 1.5 A, 1 -> 3 A) after clipping a to [-1, 1]. The adapter owns this mapping, so a model
-trained on it (and saved) acts in [-1, 1]; :func:`action_to_current` and
-:func:`current_to_action` are the mapping for policies that replay such a model on the plain env.
+**Action rescaling.** The agent acts in ``Box(-1, 1, (d,), float32)``; the adapter maps an
+action linearly onto the vector env's per-car action box with
+:class:`controllers.agent_action.UnitActionMapping` (clipping it to [-1, 1] first): for the
+default current action, I = (a + 1) / 2 * I_max [A] (I_max = 3 A: -1 -> 0 A, 0 -> 1.5 A,
+1 -> 3 A). ``SB3AgentPolicy`` replays a saved model through the same mapping;
+:func:`action_to_current` and :func:`current_to_action` are it for the current action.
 
 **Training roads.** The vector env takes one road per sub-env and draws a new realisation of
 that road every episode (from the sub-env's own seeded generator). :func:`training_roads` spreads
@@ -30,20 +31,8 @@ that road every episode (from the sub-env's own seeded generator). :func:`traini
 batch of transitions mixes all of them (num_envs = 16: classes B, C, D in turn, speeds
 10, 14, 18, 22, 26, 30 m/s).
 
-**Wk comfort (training reward shaping).** The env's comfort cost is the unweighted (z_s'')^2,
-but the benchmark scores the ISO 2631-1 Wk-weighted a_w, which weighs the body resonance
-(about 1.2 Hz, |Wk| about 0.48) four times less in power than 4-12 Hz (|Wk| about 1). With
-``comfort="wk"`` the adapter replaces the env's comfort term of each reward by
-``-w_comfort * a_wk^2``, a_wk being the body acceleration at the end of the control period passed
-through a causal digital Wk filter at the control rate (:func:`wk_control_rate_sos`; its state
-restarts at zero with each episode). The ``reward_<term>`` infos stay the env's; the weighted
-term is ``infos[i]["reward_comfort_wk"]``. ``comfort="env"`` (the default) keeps the env's reward.
-
-**Reward scale.** ``reward_scale`` multiplies each sub-env's reward (and the ``reward_<term>``
-infos are left as the env's): ``None`` (1), a sequence of num_envs factors, or ``"road"``, which
-divides by the road-velocity PSD G0 = (2 pi n0)^2 Gd(n0) V of the sub-env's ISO road relative to
-class C at 20 m/s, so that smooth slow roads weigh as much as rough fast ones (the comfort cost
-of a linear car grows in proportion to G0).
+The reward is the env's; reward shaping and scaling are SB3 ``VecEnvWrapper``s around the
+adapter (``benchmarks.vec_wrappers``).
 """
 
 from __future__ import annotations
@@ -58,12 +47,12 @@ from gymnasium.vector import AutoresetMode
 from numpy.typing import NDArray
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
-from mr_suspension_env.roads import ISO8608, Road, make_road
+from controllers.agent_action import UnitActionMapping
+from mr_suspension_env.roads import ISO8608, Road
 from mr_suspension_env.vector_env import MRQuarterCarVectorEnv
 
 __all__ = [
     "SB3VecEnvAdapter",
-    "wk_control_rate_sos",
     "training_roads",
     "action_to_current",
     "current_to_action",
@@ -107,76 +96,17 @@ def training_roads(num_envs: int, classes: Sequence[str] = TRAINING_CLASSES,
 
 def action_to_current(action: Any, max_current: float) -> NDArray[np.float32]:
     """The agent's action a in [-1, 1] (clipped to it) as a current (a + 1) / 2 * max_current [A]."""
-    a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
-    return np.clip((a + 1.0) * (0.5 * max_current), 0.0, max_current).astype(np.float32)
+    return UnitActionMapping((0.0,), (float(max_current),)).to_env(action)
 
 
 def current_to_action(current: Any, max_current: float) -> NDArray[np.float32]:
     """The inverse of :func:`action_to_current`: 2 I / max_current - 1, clipped to [-1, 1]."""
-    i = np.asarray(current, dtype=np.float64)
-    return np.clip(2.0 * i / max_current - 1.0, -1.0, 1.0).astype(np.float32)
-
-
-def wk_control_rate_sos(dt: float) -> NDArray[np.float64]:
-    """Second-order sections of a causal Wk filter at sample interval ``dt`` (e.g. 5 ms).
-
-    ISO 2631-1 Wk without its 100 Hz band-limiting low-pass (which cannot be placed below the
-    Nyquist frequency at 200 Hz, and is above 0.99 up to 20 Hz): high-pass H_h (0.4 Hz),
-    acceleration-velocity transition H_t (12.5 Hz) and upward step H_s (2.37/3.35 Hz), each
-    pre-warped at its corners and discretised with the bilinear transform. At 5 ms it follows the
-    analog |Wk| within 2 % from 0.5 to 20 Hz (7 % at 31.5 Hz) (the band that carries the body acceleration).
-    """
-    from scipy import signal
-
-    fs = 1.0 / float(dt)
-    f1, q1, f3, f4, q4, f5, q5, f6, q6 = 0.4, 1.0 / math.sqrt(2.0), 12.5, 12.5, 0.63, 2.37, 0.91, 3.35, 0.91
-    w1, w3, w4, w5, w6 = (2.0 * fs * math.tan(math.pi * f / fs) for f in (f1, f3, f4, f5, f6))
-    sections = [
-        ([1.0, 0.0, 0.0], [1.0, w1 / q1, w1 ** 2]),                                        # H_h
-        ([0.0, 1.0 / w3, 1.0], [1.0 / w4 ** 2, 1.0 / (q4 * w4), 1.0]),                      # H_t
-        ([(w5 / w6) ** 2 / w5 ** 2, (w5 / w6) ** 2 / (q5 * w5), (w5 / w6) ** 2],
-         [1.0 / w6 ** 2, 1.0 / (q6 * w6), 1.0]),                                            # H_s
-    ]
-    sos = []
-    for b, a in sections:
-        bz, az = signal.bilinear(b, a, fs)
-        bz, az = np.pad(bz, (3 - len(bz), 0)), np.pad(az, (3 - len(az), 0))
-        sos.append(np.concatenate([bz / az[0], az / az[0]]))
-    return np.array(sos)
-
-
-class _StreamingSOS:
-    """Direct-form-II-transposed second-order sections over a batch of independent signals."""
-
-    def __init__(self, sos: NDArray[np.float64], n: int) -> None:
-        self.sos = np.asarray(sos, dtype=np.float64)
-        self.z = np.zeros((len(self.sos), 2, n))
-
-    def reset(self, rows: NDArray[np.bool_] | slice = slice(None)) -> None:
-        self.z[:, :, rows] = 0.0
-
-    def __call__(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        y = np.asarray(x, dtype=np.float64)
-        for k, (b0, b1, b2, _, a1, a2) in enumerate(self.sos):
-            z0, z1 = self.z[k]
-            out = b0 * y + z0
-            self.z[k, 0] = b1 * y - a1 * out + z1
-            self.z[k, 1] = b2 * y - a2 * out
-            y = out
-        return y
-
-
-def _road_scale(road: Road) -> float:
-    """1 / (G0 / G0 of class C at 20 m/s) for an ISO 8608 road of waviness 2, else 1."""
-    if isinstance(road, ISO8608):
-        reference = ISO8608("C", speed=20.0)
-        return (reference.gd_n0 * reference.speed) / (road.gd_n0 * road.speed)
-    return 1.0
+    return UnitActionMapping((0.0,), (float(max_current),)).to_unit(current)
 
 
 class SB3VecEnvAdapter(VecEnv):
     """``num_envs`` quarter cars in one :class:`MRQuarterCarVectorEnv` (SAME_STEP autoreset),
-    as an SB3 ``VecEnv`` acting in [-1, 1] (see the module docstring for every convention).
+    as an SB3 ``VecEnv`` acting in [-1, 1]^d (see the module docstring for every convention).
 
     Parameters
     ----------
@@ -185,10 +115,6 @@ class SB3VecEnvAdapter(VecEnv):
         autoreset mode to adapt (then ``road`` and ``env_kwargs`` must not be given).
     road : Road, str, sequence of them, or None
         Road of every sub-env, or one per sub-env; ``None``: :func:`training_roads`.
-    reward_scale : None, "road" or sequence of float
-        Per-sub-env reward factor (module docstring).
-    comfort : "env" or "wk"
-        Comfort term of the reward: the env's unweighted one, or Wk-weighted (module docstring).
     **env_kwargs
         The vector env's other keyword arguments (``reward_weights``, ``observation``, ``params``,
         ``damper``, ``duration``, ``control_dt``, ...).
@@ -201,9 +127,7 @@ class SB3VecEnvAdapter(VecEnv):
     """
 
     def __init__(self, num_envs: int | MRQuarterCarVectorEnv = 16, *,
-                 road: Road | str | Sequence[Road | str] | None = None,
-                 reward_scale: str | Sequence[float] | None = None, comfort: str = "env",
-                 **env_kwargs: Any) -> None:
+                 road: Road | str | Sequence[Road | str] | None = None, **env_kwargs: Any) -> None:
         if isinstance(num_envs, MRQuarterCarVectorEnv):
             if road is not None or env_kwargs:
                 raise TypeError("pass road and env keyword arguments only when num_envs is an int")
@@ -222,33 +146,12 @@ class SB3VecEnvAdapter(VecEnv):
                                          road=road, **env_kwargs)
         self.venv = venv
         n = venv.num_envs
-        self.max_current = float(venv.task.max_current)
         self.roads: tuple[Road, ...] = tuple(venv.task.road_for(i) for i in range(n))
-        self.reward_scale = self._check_scale(reward_scale, n)
-        if comfort not in ("env", "wk"):
-            raise ValueError(f"comfort must be 'env' or 'wk', got {comfort!r}")
-        self.comfort = comfort
-        self._comfort_weight = float(venv.task.reward_weights["comfort"])
-        self._wk = _StreamingSOS(wk_control_rate_sos(venv.control_dt), n) if comfort == "wk" else None
+        self.action_mapping = UnitActionMapping.of_space(venv.single_action_space)
         self._actions: NDArray[np.float32] | None = None
         self._started = False
         super().__init__(n, venv.single_observation_space,
-                         spaces.Box(-1.0, 1.0, (1,), np.float32))
-
-    def _check_scale(self, reward_scale: str | Sequence[float] | None, n: int) -> NDArray[np.float64] | None:
-        if reward_scale is None:
-            return None
-        if isinstance(reward_scale, str):
-            if reward_scale != "road":
-                raise ValueError(f"reward_scale must be None, 'road' or {n} factors, got {reward_scale!r}")
-            scale = np.array([_road_scale(r) for r in self.roads])
-        else:
-            scale = np.asarray(reward_scale, dtype=np.float64)
-            if scale.shape != (n,):
-                raise ValueError(f"reward_scale must have {n} entries, got shape {scale.shape}")
-        if not np.all(np.isfinite(scale) & (scale > 0.0)):
-            raise ValueError(f"reward_scale factors must be finite and > 0, got {scale.tolist()}")
-        return scale
+                         spaces.Box(-1.0, 1.0, (self.action_mapping.dim,), np.float32))
 
     # -- public description (read by controllers and SB3AgentPolicy; the adapted vector env is
     # ``self.venv``, while ``unwrapped`` keeps SB3's meaning: the innermost VecEnv, this one) ---
@@ -285,15 +188,14 @@ class SB3VecEnvAdapter(VecEnv):
             seeds = [int(s) for s in self._seeds]  # type: ignore[arg-type]
         obs, info = self.venv.reset(seed=seeds)
         self.reset_infos = self._split(info, np.zeros(self.num_envs, dtype=np.bool_))
-        if self._wk is not None:
-            self._wk.reset()
         self._reset_seeds()
         self._reset_options()
         self._started = True
         return obs
 
     def step_async(self, actions: NDArray[Any]) -> None:
-        self._actions = action_to_current(np.asarray(actions).reshape(self.num_envs, 1), self.max_current)
+        self._actions = self.action_mapping.to_env(
+            np.asarray(actions).reshape(self.num_envs, self.action_mapping.dim))
 
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:
@@ -303,20 +205,8 @@ class SB3VecEnvAdapter(VecEnv):
         actions, self._actions = self._actions, None
         obs, rewards, terminated, truncated, info = self.venv.step(actions)
         dones = terminated | truncated
-        if self._wk is not None:  # swap the env's comfort term for the Wk-weighted one
-            body_acc = info["body_acc"]
-            if dones.any():  # the reset sub-envs report their new episode: take the last step's
-                body_acc = np.where(dones, info["final_info"]["body_acc"], body_acc)
-            comfort_wk = -self._comfort_weight * self._wk(body_acc) ** 2
-            rewards = np.where(terminated, rewards, rewards - info["reward_comfort"] + comfort_wk)
-            self._wk.reset(dones)
-        if self.reward_scale is not None:
-            rewards = rewards * self.reward_scale
-        rewards = rewards.astype(np.float32)
+        rewards = np.asarray(rewards).astype(np.float32)
         infos = self._split(info, dones)
-        if self._wk is not None:
-            for i, value in enumerate(comfort_wk.tolist()):
-                infos[i]["reward_comfort_wk"] = value
         if dones.any():
             final_obs = info["final_obs"]
             for i in np.flatnonzero(dones):

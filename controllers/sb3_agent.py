@@ -13,15 +13,17 @@ The policy picks those signals by name from the env's observation
 (``env.unwrapped.observation_names``; the env may observe more, or in another order),
 normalises them as ``VecNormalize`` does at evaluation time (``training=False``,
 ``norm_reward=False``): ``clip((obs - mean) / sqrt(var + epsilon), -clip_obs, clip_obs)``,
-asks the model for an action a in [-1, 1] and returns the current
-``I = (a + 1) / 2 * max_current`` [A] (the mapping of ``benchmarks.sb3_vec_env``).
+asks the model for an action a in [-1, 1] and returns the env's action through
+:class:`controllers.agent_action.UnitActionMapping` (the training adapter's mapping): the current
+``I = (a + 1) / 2 * max_current`` [A] for the default action, or the box of another action option
+the agent was trained on (recorded in ``observation_names.json``; the env must act in the same box).
 
 **Security: SB3 model zips and VecNormalize pickles unpickle Python objects when loaded, which
 can run arbitrary code. Load only agent folders you trust** (such as the shipped one).
 
 ``predict(observation, state=None, episode_start=None, deterministic=True) -> (action, state)``
 follows the controllers' contract: (obs_dim,) -> (1,), (n, obs_dim) -> (n, 1), float32 currents
-in [0, max_current]; ``state`` is returned unchanged (the MLP agents are stateless);
+in the env's action box ([0, max_current] A by default); ``state`` is returned unchanged (the MLP agents are stateless);
 ``deterministic=False`` samples from a stochastic policy; non-finite observations or a wrong
 shape raise ``ValueError``. So ``evaluate_policy(SB3AgentPolicy(env), env)`` of SB3 and
 ``evaluate_policy_on_suite(lambda env: SB3AgentPolicy(env), ...)`` both work, on envs whose
@@ -39,6 +41,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .agent_action import UnitActionMapping
 from .base import check_observations
 
 __all__ = ["SB3AgentPolicy", "DEFAULT_AGENT_DIR", "AGENT_FILES", "observation_names_of"]
@@ -68,25 +71,13 @@ def observation_names_of(env: Any) -> tuple[str, ...]:
                     "(wrapped or not, single or vector) or an SB3 VecEnv of them")
 
 
-def _max_current_of(env: Any) -> float:
-    base = getattr(env, "unwrapped", env)
-    for candidate in (base, env):
-        damper = getattr(candidate, "damper", None)
-        if damper is not None:
-            return float(damper.max_current)
-    get_attr = getattr(env, "get_attr", None)
-    if callable(get_attr):
-        return float(get_attr("damper", indices=[0])[0].max_current)
-    raise TypeError(f"cannot read the damper (max_current) from {type(env).__name__}")
-
-
 class SB3AgentPolicy:
     """A trained SB3 agent as a policy over the env's named observations (module docstring).
 
     Parameters
     ----------
     env
-        The env it will act in (read once: ``observation_names`` and ``damper.max_current``).
+        The env it will act in (read once: ``observation_names`` and its action space).
     path : str or Path
         The agent folder, or its ``model.zip`` (the two other files beside it). Default: the
         shipped agent ``agents/sac_default``. Load only files you trust (they are unpickled).
@@ -98,7 +89,7 @@ class SB3AgentPolicy:
     FileNotFoundError
         If a file of the agent is missing.
     ValueError
-        If the env does not observe a signal the agent was trained on.
+        If the env does not observe a signal the agent was trained on, or acts in another box.
     """
 
     def __init__(self, env: Any, *, path: str | Path = DEFAULT_AGENT_DIR, device: str = "cpu") -> None:
@@ -125,9 +116,14 @@ class SB3AgentPolicy:
                 f"{list(self.observation_names)}). Build the env with observation={self.trained_observation_names!r}")
         self._columns = np.array([self.observation_names.index(n) for n in self.trained_observation_names],
                                  dtype=np.intp)
-        self.max_current = _max_current_of(env)
-        high = np.float32(self.max_current)
-        self._action_high = high if float(high) <= self.max_current else np.nextafter(high, np.float32(0))
+        self.action_mapping = UnitActionMapping.from_json(meta["action"]) if "action" in meta \
+            else UnitActionMapping.of_env(env)
+        env_mapping = UnitActionMapping.of_env(env)
+        if env_mapping != self.action_mapping:
+            raise ValueError(
+                f"the agent in {folder} was trained to act in [{self.action_mapping.low}, {self.action_mapping.high}] "
+                f"(env options {meta.get('env_kwargs', {})}), but the env acts in [{env_mapping.low}, "
+                f"{env_mapping.high}]: build the env with the action option the agent was trained with")
         self._load_statistics(stats_path)
         self.model = self._load_model(model_path, device)
 
@@ -173,13 +169,12 @@ class SB3AgentPolicy:
 
     def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[NDArray[np.float32], Any]:
-        """Currents [A]: (obs_dim,) -> (1,), (n, obs_dim) -> (n, 1); ``state`` unchanged."""
+        """Env actions (currents [A] by default): (obs_dim,) -> (d,), (n, obs_dim) -> (n, d);
+        ``state`` unchanged."""
         obs, single = check_observations(observation, self.observation_names)
         action, _ = self.model.predict(self.normalise(obs), deterministic=deterministic)
-        a = np.clip(np.asarray(action, dtype=np.float64).reshape(obs.shape[0], 1), -1.0, 1.0)
-        current = np.clip((a + 1.0) * (0.5 * self.max_current), 0.0, self.max_current).astype(np.float32)
-        current = np.minimum(current, self._action_high)
-        return (current[0] if single else current), state
+        env_action = self.action_mapping.to_env(np.asarray(action).reshape(obs.shape[0], self.action_mapping.dim))
+        return (env_action[0] if single else env_action), state
 
     def reset(self) -> None:
         """Nothing to reset (the agent is stateless); for symmetry with the controllers."""

@@ -21,10 +21,11 @@ from stable_baselines3.common.vec_env.util import obs_space_info  # noqa: E402
 from benchmarks import train_agent  # noqa: E402
 from benchmarks.sb3_vec_env import (SB3VecEnvAdapter, action_to_current, current_to_action,  # noqa: E402
                                     training_roads)
+from benchmarks.vec_wrappers import VecRewardScale, VecWkComfort  # noqa: E402
 from controllers.sb3_agent import DEFAULT_AGENT_DIR, SB3AgentPolicy  # noqa: E402
 from mr_suspension_env.env import MRQuarterCarEnv  # noqa: E402
-from mr_suspension_env.evaluation import (EVALUATION_SEED_BASE, ROAD_CASES, TRAINING_SEED_LIMIT,  # noqa: E402
-                                          evaluate_policy_on_suite)
+from mr_suspension_env.evaluation import EVALUATION_SEED_BASE, ROAD_CASES, evaluate_policy_on_suite  # noqa: E402
+from mr_suspension_env.seeds import RUN_SEEDS  # noqa: E402
 from mr_suspension_env.vector_env import MRQuarterCarVectorEnv  # noqa: E402
 
 SHORT = {"duration": 0.1}  # 20 steps of 5 ms
@@ -161,13 +162,15 @@ def test_adapter_accepts_a_same_step_vector_env_only():
         SB3VecEnvAdapter(MRQuarterCarVectorEnv(2))
     env = SB3VecEnvAdapter(MRQuarterCarVectorEnv(2, autoreset_mode=AutoresetMode.SAME_STEP, **SHORT))
     assert env.num_envs == 2
-    with pytest.raises(ValueError, match="reward_scale"):
-        SB3VecEnvAdapter(2, reward_scale=[1.0], **SHORT)
+    with pytest.raises(ValueError, match="scale"):
+        VecRewardScale(SB3VecEnvAdapter(2, **SHORT), [1.0])
+    with pytest.raises(TypeError, match="reward_scale"):
+        SB3VecEnvAdapter(2, reward_scale="road", **SHORT)
 
 
 def test_reward_scale_road():
-    env = SB3VecEnvAdapter(2, road=["iso-C-72", "iso-D-36"], reward_scale="road", **SHORT)
-    assert env.reward_scale.tolist() == pytest.approx([1.0, 0.5])
+    env = VecRewardScale(SB3VecEnvAdapter(2, road=["iso-C-72", "iso-D-36"], **SHORT), "road")
+    assert env.scale.tolist() == pytest.approx([1.0, 0.5])
     env.seed(1)
     env.reset()
     _, rewards, _, infos = env.step(np.zeros((2, 1), np.float32))
@@ -178,9 +181,9 @@ def test_reward_scale_road():
 def test_wk_comfort_replaces_the_env_comfort_term_and_restarts_each_episode():
     from scipy import signal
 
-    from benchmarks.sb3_vec_env import wk_control_rate_sos
+    from benchmarks.vec_wrappers import wk_control_rate_sos
 
-    env = SB3VecEnvAdapter(2, road="iso-C-72", comfort="wk", reward_weights={"comfort": 2.0}, **SHORT)
+    env = VecWkComfort(SB3VecEnvAdapter(2, road="iso-C-72", reward_weights={"comfort": 2.0}, **SHORT))
     env.seed(11)
     env.reset()
     actions = np.random.default_rng(1).uniform(-1, 1, (30, 2, 1)).astype(np.float32)
@@ -195,8 +198,8 @@ def test_wk_comfort_replaces_the_env_comfort_term_and_restarts_each_episode():
         others = np.array([sum(s[3][i][f"reward_{t}"] for t in ("road_holding", "working_space", "effort"))
                            for s in steps])
         assert np.allclose([s[1][i] for s in steps], others + expected_wk, rtol=1e-5, atol=1e-6)
-    with pytest.raises(ValueError, match="comfort"):
-        SB3VecEnvAdapter(2, comfort="iso", **SHORT)
+    with pytest.raises(TypeError, match="comfort"):
+        SB3VecEnvAdapter(2, comfort="wk", **SHORT)
 
 
 def test_sb3_wrappers_and_checks_work_on_the_adapter():
@@ -220,8 +223,8 @@ def test_sb3_wrappers_and_checks_work_on_the_adapter():
 TINY = ["--total-steps", "200", "--num-envs", "2", "--eval-envs", "2", "--eval-freq", "100",
         "--checkpoint-freq", "100", "--learning-starts", "50", "--net", "8", "--batch-size", "16",
         "--buffer-size", "500", "--duration", "0.2", "--no-progress-bar", "--verbose", "0",
-        "--held-out-seeds", "0", "--seed", "3", "--demo-steps", "64", "--bc-steps", "5",
-        "--critic-warmup-steps", "5"]
+        "--held-out-seeds", "0", "--seed", "3", "--max-minutes", "0", "--throughput-steps", "0"]
+WARM = ["--warm-start", "skyhook", "--demo-steps", "64", "--bc-steps", "5", "--critic-warmup-steps", "5"]
 
 
 @pytest.fixture(scope="module")
@@ -240,7 +243,8 @@ def test_train_main_writes_the_agent_and_the_report(tiny_agent: Path):
     record = json.loads((tiny_agent / "training.json").read_text())
     assert record["status"] == "finished" and record["timesteps"] >= 200
     assert record["config"]["seed"] == 3 and record["versions"]["stable-baselines3"]
-    assert record["warm_start"]["controller"] == "SkyhookController" and record["warm_start"]["env_steps"] == 64
+    assert record["warm_start"] is None and record["config"]["warm_start"] is None
+    assert meta["training"] == "from scratch" and "Training run: SAC from scratch" in (tiny_agent / "TRAINING.md").read_text()
     assert record["sessions"][0]["command"].startswith("mr-train-agent --total-steps 200")
     assert record["wall_time_s"] > 0
     assert "mr-train-agent --total-steps 200" in (tiny_agent / "TRAINING.md").read_text()
@@ -275,15 +279,25 @@ def test_other_algorithms_train(tmp_path: Path, algo: str):
     assert action.shape == (1,) and 0.0 <= action[0] <= 3.0
 
 
-def test_training_from_scratch_without_demonstrations(tmp_path: Path):
-    assert train_agent.main([*TINY, "--demonstration", "none", "--eval-freq", "0", "--out", str(tmp_path)]) == 0
+def test_warm_start_is_an_explicit_opt_in_and_named_in_the_agent(tmp_path: Path):
+    assert train_agent.main([*TINY, *WARM, "--eval-freq", "0", "--out", str(tmp_path)]) == 0
     record = json.loads((tmp_path / "training.json").read_text())
-    assert record["warm_start"] is None and "last" in record["shipped"]
+    assert record["warm_start"]["controller"] == "skyhook" and record["warm_start"]["env_steps"] == 64
+    assert "last" in record["shipped"]
+    meta = json.loads((tmp_path / "observation_names.json").read_text())
+    assert meta["training"] == "warm-started by behaviour cloning of skyhook"
+    assert "warm-started, not from scratch" in (tmp_path / "TRAINING.md").read_text()
+    with pytest.raises(SystemExit, match="--warm-start"):
+        train_agent.main([*TINY, "--bc-steps", "5", "--out", str(tmp_path)])
+    with pytest.raises(SystemExit, match="unknown controller 'telepathy'.*skyhook"):
+        train_agent.main([*TINY, "--warm-start", "telepathy", "--out", str(tmp_path)])
+    with pytest.raises(SystemExit, match="drop --warm-start"):
+        train_agent.main(["--warm-start", "skyhook", "--update-reference"])
 
 
-def test_seed_must_stay_below_the_training_limit(tmp_path: Path):
-    with pytest.raises(SystemExit, match="TRAINING_SEED_LIMIT"):
-        train_agent.main([*TINY, "--seed", str(TRAINING_SEED_LIMIT), "--out", str(tmp_path)])
+def test_run_seed_must_be_in_the_seed_plan(tmp_path: Path):
+    with pytest.raises(SystemExit, match=rf"run seed in \[0, {RUN_SEEDS}\)"):
+        train_agent.main([*TINY, "--seed", str(RUN_SEEDS), "--out", str(tmp_path)])
 
 
 # ----------------------------------------------------------------------------------- policy

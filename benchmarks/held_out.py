@@ -1,0 +1,83 @@
+"""The trainer's final check: an agent against passive 0 A and the registry's classical laws on
+held-out ISO 8608 class C roads of the benchmark suite (evaluation seeds of the seed plan).
+
+Each policy drives the suite's same road realisations. The classical laws observe the default
+signals plus ``tire_deflection`` (the clipped LQR needs it); the agent drives an env built with
+the env options it was trained with (its observation, its action option), read from its folder.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from controllers import registry
+from controllers.sb3_agent import AGENT_FILES, SB3AgentPolicy
+from mr_suspension_env.evaluation import ROAD_CASES, evaluate_policy_on_suite
+from mr_suspension_env.simulation import DEFAULT_OBSERVATION
+
+from .reporting import markdown_table
+
+__all__ = ["HELD_OUT_CASES", "evaluate_agent", "held_out_comparison", "agent_env_kwargs"]
+
+#: Held-out comparison: ISO 8608 class C cases of the evaluation suite.
+HELD_OUT_CASES = ("iso-C-36", "iso-C-72", "iso-C-108")
+#: Training env options that do not describe the car the agent drives (the suite sets its own episode).
+_EPISODE_OPTIONS = ("reward_weights", "duration", "max_episode_steps")
+
+
+def agent_env_kwargs(agent_dir: Path) -> dict[str, Any]:
+    """The env options to evaluate the agent in ``agent_dir`` with: its training env options but
+    the reward and episode ones, observing the signals it was trained on."""
+    meta = json.loads((Path(agent_dir) / AGENT_FILES["observation_names"]).read_text(encoding="utf-8"))
+    kwargs = {k: v for k, v in dict(meta.get("env_kwargs", {})).items() if k not in _EPISODE_OPTIONS}
+    kwargs["observation"] = tuple(meta["observation_names"])
+    return kwargs
+
+
+def evaluate_agent(agent_dir: Path, policies: Sequence[str] = ("passive-0A",), n_seeds: int = 5,
+                   cases: Sequence[str] = HELD_OUT_CASES) -> dict[str, dict[str, Any]]:
+    """a_w (``body_acc_wk_rms``) and DLC per case and over all (means over seeds) of the agent in
+    ``agent_dir`` (as ``"SB3 agent"``) and of the registry controllers ``policies`` (default gains).
+    A policy whose factory raises ValueError is reported with its error."""
+    chosen = [ROAD_CASES[name] for name in cases]
+    classical_env = {"observation": (*DEFAULT_OBSERVATION, "tire_deflection")}
+    runs: dict[str, tuple[Any, Mapping[str, Any]]] = {
+        name: (registry.factory(name), classical_env) for name in policies}
+    runs["SB3 agent"] = (lambda env: SB3AgentPolicy(env, path=agent_dir), agent_env_kwargs(agent_dir))
+    results: dict[str, dict[str, Any]] = {}
+    for name, (make, env_kwargs) in runs.items():
+        try:
+            result = evaluate_policy_on_suite(make, name=name, cases=chosen, n_seeds=n_seeds,
+                                              env_kwargs=dict(env_kwargs))
+        except ValueError as error:
+            results[name] = {"error": str(error).split(".")[0]}
+            continue
+        aw, dlc = result.metrics["body_acc_wk_rms"], result.metrics["dlc"]
+        results[name] = {"a_w": aw.mean(axis=1).tolist(), "dlc": dlc.mean(axis=1).tolist(),
+                         "a_w_mean": float(aw.mean()), "dlc_mean": float(dlc.mean()),
+                         "acc_rms_mean": float(result.metrics["body_acc_rms"].mean())}
+    return results
+
+
+def held_out_comparison(agent_dir: Path, n_seeds: int = 10, classical: bool = True) -> tuple[str, dict[str, Any]]:
+    """Markdown table (and the numbers) of the agent against passive 0 A and, if ``classical``,
+    every classical law of the registry (``registry.CLASSICAL``, default gains)."""
+    policies = ("passive-0A", *(registry.CLASSICAL if classical else ()))
+    results = evaluate_agent(agent_dir, policies, n_seeds=n_seeds)
+    header = ["policy", *(f"a_w {c}" for c in HELD_OUT_CASES), "a_w mean",
+              *(f"DLC {c}" for c in HELD_OUT_CASES), "DLC mean"]
+    rows = []
+    for name, r in results.items():
+        if "error" in r:
+            rows.append([name, f"not run: {r['error']}", *[""] * (len(header) - 2)])
+            continue
+        rows.append([name, *(f"{v:.4f}" for v in r["a_w"]), f"**{r['a_w_mean']:.4f}**",
+                     *(f"{v:.4f}" for v in r["dlc"]), f"**{r['dlc_mean']:.4f}**"])
+    note = (f"\nMeans over {n_seeds} evaluation seeds per case (the seed plan's benchmark range, never "
+            "used in training or tuning); a_w = ISO 2631-1 Wk-weighted RMS body acceleration [m/s^2], "
+            "DLC = sigma(dynamic tire load) / static load. Controllers with their default gains, "
+            "observing the default signals plus tire_deflection; the agent with its training env options.\n")
+    return markdown_table(header, rows) + note, results
