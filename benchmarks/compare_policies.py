@@ -10,8 +10,17 @@ with the default options only): ``table.md`` (also printed), ``results.csv`` (ev
 (metrics relative to passive 0 A per road, time histories over the 50 mm bump, body-acceleration
 PSDs on ISO class C at 72 km/h) when matplotlib is installed.
 
+The limit rows ``limit-wk`` and ``limit-rms`` (``benchmarks.limit``: the offline optimal current
+sequence for a_w and for RMS z_s'' on each realisation, replayed through the same env) and each
+policy's share of the passive-to-limit gap (``share_of_gap.csv``, ``share_of_gap.png``, a table
+in ``table.md``) join with ``--limit on`` (solves what the cache ``--limit-cache`` lacks, over
+``--workers`` processes; about 30 min for the whole suite on two cores) and, by default
+(``--limit auto``), whenever every solve is already cached; ``--update-reference`` includes
+them unless ``--limit off``.
+
     mr-compare-policies [--quick] [--roads iso-C-72 bump-50mm] [--policies skyhook passive-0A]
                         [--seeds 5] [--duration 10] [--out runs/compare | --update-reference]
+                        [--limit {auto,on,off}] [--limit-cache runs/limit-cache] [--workers 2]
 """
 
 from __future__ import annotations
@@ -32,10 +41,12 @@ from typing import Any
 
 import numpy as np
 
-from mr_suspension_env.evaluation import (QUICK_SUITE, ROAD_SUITE, EvaluationResult,
+from mr_suspension_env.evaluation import (QUICK_SUITE, RECORD_KEYS, ROAD_SUITE, EvaluationResult,
                                           evaluate_policy_on_suite, summarise)
 from mr_suspension_env.metrics import EPISODE_METRIC_UNITS
 
+from .gap_report import gap_plot, gap_rows, gap_table
+from .limit import add_limit_arguments, benchmark_limit
 from .reporting import (add_output_arguments, markdown_table, output_folder, provenance, write_atomic,
                         write_csv, write_json)
 
@@ -157,7 +168,11 @@ def table(results: dict[str, EvaluationResult]) -> str:
     return "".join(lines)
 
 
-def write_outputs(results: dict[str, EvaluationResult], out: Path, config: dict[str, Any]) -> str:
+def write_outputs(results: dict[str, EvaluationResult], out: Path, config: dict[str, Any],
+                  limit: dict[str, Any] | None = None) -> str:
+    """Write the tables, CSV, JSON and plots; with the limit rows in ``results`` also each
+    policy's share of the passive-to-limit gap (``share_of_gap.csv``, ``share_of_gap.png``)
+    and ``limit``, the solve figures, in results.json."""
     out.mkdir(parents=True, exist_ok=True)
     rows = list(_rows(results))
     write_csv(out / "results.csv", ["policy", "road", "metric", "mean", "ci95_half_width",
@@ -171,10 +186,15 @@ def write_outputs(results: dict[str, EvaluationResult], out: Path, config: dict[
         "summary": [dict(zip(("policy", "road", "metric", "mean", "ci95_half_width", "relative"), row))
                     for row in rows],
     }
+    if limit is not None:
+        payload["limit"] = limit
+        write_csv(out / "share_of_gap.csv", ["policy", "road", "metric", "share_mean", "ci95_half_width"],
+                  gap_rows(results, REFERENCE))
     write_json(out / "results.json", payload)
-    text = table(results)
+    text = table(results) + gap_table(results, REFERENCE)
     write_atomic(out / "table.md", text)
     _plots(results, out)
+    gap_plot(results, REFERENCE, out)
     return text
 
 
@@ -257,8 +277,9 @@ def cli(argv: Sequence[str] | None = None) -> dict[str, EvaluationResult]:
     add_output_arguments(parser, "compare")
     parser.add_argument("--agent", type=Path, default=DEFAULT_AGENT, help="folder of the SB3 agent")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_limit_arguments(parser)
     args = parser.parse_args(argv)
-    out = output_folder(parser, args, "compare", ignore=("no_progress",))
+    out = output_folder(parser, args, "compare", ignore=("no_progress", "limit", "limit_cache", "workers"))
     roads = args.roads or [case.name for case in (QUICK_SUITE if args.quick else ROAD_SUITE)]
     all_policies = list(policy_factories(args.agent))
     if args.update_reference and "sac-agent" not in all_policies:
@@ -269,10 +290,18 @@ def cli(argv: Sequence[str] | None = None) -> dict[str, EvaluationResult]:
     n_seeds = args.seeds or (2 if args.quick else 5)
     start = time.perf_counter()
     results = run(policies, roads, n_seeds, args.duration, progress=not args.no_progress, agent=args.agent)
+    # the reference holds the limit rows unless --limit off; elsewhere auto adds them from a warm cache
+    limit_mode = "on" if args.update_reference and args.limit == "auto" else args.limit
+    suite = {case.name: (i, case) for i, case in enumerate(ROAD_SUITE)}
+    bounds, limit, note = benchmark_limit(limit_mode, [suite[r][1] for r in roads], [suite[r][0] for r in roads],
+                                          n_seeds, args.duration, args.limit_cache, args.workers,
+                                          {"observation": BENCHMARK_OBSERVATION}, RECORD_KEYS)
+    results.update(bounds)
     config = {"roads": roads, "policies": policies, "seeds_per_road": n_seeds, "duration": args.duration,
-              "quick": args.quick, "observation": list(BENCHMARK_OBSERVATION)}
-    text = write_outputs(results, out, config)
+              "quick": args.quick, "observation": list(BENCHMARK_OBSERVATION), "limit": limit_mode}
+    text = write_outputs(results, out, config, limit)
     print(text)
+    print(note)
     print(f"{len(policies)} policies x {len(roads)} roads x {n_seeds} seeds in "
           f"{time.perf_counter() - start:.1f} s; files in {out}/")
     return results

@@ -10,9 +10,12 @@ gives no damping values for Fig. 6 either: 500, 1500 and 3000 N s/m here. "Passi
 
 Writes PNG figures, ``responses.json`` and ``report.md`` (each qualitative claim of Section 5:
 reproduced or not, with the numbers) to ``--out`` (default ``runs/paper/``, untracked;
-``--update-reference`` writes the committed reference ``results/paper/`` instead).
+``--update-reference`` writes the committed reference ``results/paper/`` instead). The report's
+last section (``benchmarks.paper_limit``) is the paper's laws' distance to the offline optimal
+bound; its solves are cached with ``mr-compare-policies``' (``--limit-cache``), ``--limit off``
+skips it.
 
-    python -m benchmarks.paper_figures [--out runs/paper | --update-reference]
+    python -m benchmarks.paper_figures [--out runs/paper | --update-reference] [--limit {on,auto,off}]
 """
 
 from __future__ import annotations
@@ -35,6 +38,8 @@ import numpy as np
 from mr_suspension_env import LinearDamper, PolynomialMRDamper, QuarterCarParams
 from mr_suspension_env.frequency_response import frequency_response
 
+from .limit import add_limit_arguments
+from .paper_limit import compute_limit_gap, limit_gap_section
 from .reporting import (add_output_arguments, display_path, markdown_table, output_folder, provenance,
                         write_atomic, write_json)
 
@@ -274,7 +279,8 @@ def figures(r: dict[str, Any], out: Path) -> list[str]:
     return written
 
 
-def report(r: dict[str, Any], rows: list[tuple[str, str, str]], written: list[str], seconds: float) -> str:
+def report(r: dict[str, Any], rows: list[tuple[str, str, str]], written: list[str], seconds: float,
+           limit_section: str = "") -> str:
     lines = ["# The paper's Section 5, reproduced\n",
              f"Steady-state sinusoidal responses at {N_FREQUENCIES} frequencies from 0.5 to 20 Hz, "
              f"control and physics at 1 kHz, road amplitude {1000 * ROAD_AMPLITUDE:.0f} mm (the paper does "
@@ -291,6 +297,7 @@ def report(r: dict[str, Any], rows: list[tuple[str, str, str]], written: list[st
     lines.append(markdown_table(["I [A]", "zero eigenvalues", "largest nonzero real part [1/s]", "claim holds"],
                                 [[f"{row['current']:.2f}", row["zeros"], f"{row['max_real_nonzero']:.4g}", row["claim"]]
                                  for row in r["eigen"]]))
+    lines.append(limit_section)
     lines.append("\n## Figures\n\n" + "".join(f"- `{name}`\n" for name in written))
     return "".join(lines)
 
@@ -299,14 +306,16 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.paper_figures", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     add_output_arguments(parser, "paper")
+    add_limit_arguments(parser, default="on")
     args = parser.parse_args(argv)
-    out = output_folder(parser, args, "paper")
+    out = output_folder(parser, args, "paper", ignore=("limit_cache", "workers"))
     start = time.perf_counter()
     r = compute()
     rows = claims(r)
+    gap = compute_limit_gap(args.limit, args.limit_cache, args.workers)
     written = figures(r, out)
     seconds = time.perf_counter() - start
-    text = report(r, rows, written, seconds)
+    text = report(r, rows, written, seconds, limit_gap_section(gap))
     write_atomic(out / "report.md", text)
     write_json(out / "responses.json", {
         "config": provenance({"out": display_path(out)}), "frequencies": FREQUENCIES.tolist(),
