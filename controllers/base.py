@@ -67,12 +67,15 @@ class EnvDescription:
         The damper model.
     params : QuarterCarParams
         The nominal plant parameters.
+    preview_offsets : tuple of float
+        Times [s] ahead of the observation's preview entries (empty without preview).
     """
 
     observation_names: tuple[str, ...]
     control_dt: float
     damper: Damper
     params: QuarterCarParams
+    preview_offsets: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         names = self.observation_names
@@ -97,10 +100,10 @@ def describe_env(env: Any) -> EnvDescription:
     if isinstance(env, EnvDescription):
         return env
     base = getattr(env, "unwrapped", env)
-    if all(hasattr(base, name) for name in _DESCRIPTION_FIELDS):
-        return EnvDescription(*(getattr(base, name) for name in _DESCRIPTION_FIELDS))
-    if all(hasattr(env, name) for name in _DESCRIPTION_FIELDS):
-        return EnvDescription(*(getattr(env, name) for name in _DESCRIPTION_FIELDS))
+    for source in (base, env):
+        if all(hasattr(source, name) for name in _DESCRIPTION_FIELDS):
+            return EnvDescription(*(getattr(source, name) for name in _DESCRIPTION_FIELDS),
+                                  preview_offsets=tuple(getattr(source, "preview_offsets", ())))
     get_attr = getattr(env, "get_attr", None)
     if callable(get_attr):
         try:  # SB3 VecEnv (DummyVecEnv, SubprocVecEnv, ...): get_attr(name, indices)
@@ -113,7 +116,13 @@ def describe_env(env: Any) -> EnvDescription:
         except AttributeError:
             values = None
         if values is not None:
-            return EnvDescription(*values)
+            try:
+                offsets = get_attr("preview_offsets", indices=[0])[0]
+            except TypeError:
+                offsets = get_attr("preview_offsets")[0]
+            except AttributeError:
+                offsets = ()
+            return EnvDescription(*values, preview_offsets=tuple(offsets))
     raise TypeError(
         f"cannot read the public description ({', '.join(_DESCRIPTION_FIELDS)}) from "
         f"{type(env).__name__}: pass an MRQuarterCar env (wrapped or not, single or vector), an SB3 "
@@ -182,6 +191,7 @@ class Controller:
         self.control_dt: float = description.control_dt
         self.damper: Damper = description.damper
         self.params: QuarterCarParams = description.params
+        self.preview_offsets: tuple[float, ...] = description.preview_offsets
         self.max_current: float = float(self.damper.max_current)
         self.obs_dim = len(self.observation_names)
         self._columns = self._find_columns(self.required_signals)

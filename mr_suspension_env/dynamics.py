@@ -62,9 +62,10 @@ SIGNAL_INDEX: dict[str, int] = {name: i for i, name in enumerate(SIGNAL_NAMES)}
 N_SIGNALS = len(SIGNAL_NAMES)
 
 #: Per-step cost terms, averaged over the physics steps of a control period (dimensionless
-#: except comfort): comfort (z_s'')^2 [m^2/s^4], road holding (tire_force / static load)^2,
-#: working space (deflection / stroke)^2, effort (current / max_current)^2.
-COST_NAMES: tuple[str, ...] = ("comfort", "road_holding", "working_space", "effort")
+#: except the comfort terms): comfort (z_s'')^2 [m^2/s^4], road holding (tire_force / static
+#: load)^2, working space (deflection / stroke)^2, effort (current / max_current)^2, comfort_wk
+#: a_w^2 [m^2/s^4] (z_s'' through the ISO 2631-1 Wk filter, run at the physics rate).
+COST_NAMES: tuple[str, ...] = ("comfort", "road_holding", "working_space", "effort", "comfort_wk")
 N_COSTS = len(COST_NAMES)
 
 

@@ -11,23 +11,32 @@ from numpy.typing import NDArray
 
 from .render import render_frame
 from .roads import Road, make_road
-from .simulation import Simulation, SuspensionTask, TaskDescription, check_command, make_task
+from .actions import action_bounds, action_to_command
+from .simulation import Simulation, SuspensionTask, TaskDescription, make_task
 from .step import INFO_SIGNALS, NON_FINITE_REWARD, REWARD_TERM_KEYS, reset_info, single_info, step_batch
 
-__all__ = ["MRQuarterCarEnv", "observation_space_for", "INFO_SIGNALS", "ENV_ID",
+__all__ = ["MRQuarterCarEnv", "observation_space_for", "action_space_for", "INFO_SIGNALS", "ENV_ID",
            "NON_FINITE_REWARD", "REWARD_TERM_KEYS"]
 
 ENV_ID = "MRQuarterCar-v0"
 
 
 def observation_space_for(task: SuspensionTask) -> spaces.Box:
-    """float32 Box of the task's observation: the current in [0, max_current] A, the rest unbounded."""
-    low = np.full(len(task.observation), -np.inf, dtype=np.float32)
-    high = np.full(len(task.observation), np.inf, dtype=np.float32)
-    for k, name in enumerate(task.observation):
-        if name == "current":
-            low[k], high[k] = 0.0, task.max_current
+    """float32 Box of the task's observation: the current in [0, max_current] A (unless it is
+    observed with noise), the rest unbounded."""
+    k = len(task.observation_names)
+    low = np.full(k, -np.inf, dtype=np.float32)
+    high = np.full(k, np.inf, dtype=np.float32)
+    for q, (name, noise) in enumerate(zip(task.observation_names, task.observation_noise)):
+        if name == "current" and noise == 0.0:
+            low[q], high[q] = 0.0, task.max_current
     return spaces.Box(low, high, dtype=np.float32)
+
+
+def action_space_for(task: SuspensionTask) -> spaces.Box:
+    """float32 Box (1,) of the single env's action: the current [A] or the force [N]."""
+    low, high = action_bounds(task)
+    return spaces.Box(low, high, (1,), np.float32)
 
 
 class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
@@ -48,25 +57,44 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
     are clipped to the box and counted (``info["action_clipped"]``, ``info["clipped_actions"]``);
     NaN, inf or an action of another shape raise ``ValueError``. With a damper ``time_constant``
     the applied current follows the command with a first-order lag.
+    ``action="force"``: ``Box(-max_force, max_force, (1,), float32)``, the desired damper force
+    [N] (``max_force`` 4000 N by default), realised as the current whose force at the deflection
+    rate of the control instant is nearest (the damper's exact inverse); a force the damper cannot
+    give there (outside [F(v, 0 A), F(v, I_max)]) counts as clipped.
 
     ## Observation Space
 
-    A float32 vector of named signals, in the order of ``env.unwrapped.observation_names``.
+    A float32 vector of named entries, in the order of ``env.unwrapped.observation_names``.
     Default: ``deflection`` z_s - z_u [m], ``deflection_rate`` z_s' - z_u' [m/s], ``body_vel``
     z_s' [m/s], ``body_acc`` z_s'' [m/s^2], ``wheel_vel`` z_u' [m/s], ``current`` applied [A].
     The ``observation`` argument picks any of: body_pos, body_vel, wheel_pos, wheel_vel,
     current, deflection, deflection_rate, body_acc, wheel_acc, tire_force (dynamic tire load [N],
     + = more compression), road_height, road_velocity, damper_force [N], tire_deflection
-    z_u - z_r [m]. Bounds: the current in [0, I_max]; all others unbounded.
+    z_u - z_r [m]; and the groups:
+
+    - ``wk_state``: the eight states of the ISO 2631-1 Wk filter the env runs on z_s'' at the
+      physics rate (``wk_state_0`` .. ``wk_state_7``): with them the ``comfort_wk`` reward is
+      a function of the observation and the action (Markov);
+    - ``road_preview`` / ``road_velocity_preview``: the road height [m] / velocity [m/s] the car
+      will meet at ``preview_points`` instants equally spaced up to ``preview_time`` ahead
+      (``road_preview_1`` .. ; times in ``env.unwrapped.preview_offsets``), what a preview sensor
+      (camera, lidar) gives: exactly the road samples the car meets later.
+
+    ``observation_noise`` adds sensor noise: {name: std} in the signal's unit (a group's std
+    applies to all its entries) or one std per name or per entry; each entry gets std times a
+    unit-variance deviate (a sum of four uniforms: bell-shaped, within +-3.5 std), from a stream
+    keyed by a draw from ``self.np_random`` at reset. Bounds: the current in [0, I_max] (unbounded
+    when noisy); all others unbounded.
 
     ## Rewards
 
     Minus a weighted sum of cost terms, each averaged over the physics steps of the control
     period: ``comfort`` (z_s'')^2 [m^2/s^4]; ``road_holding`` (tire_force / static load)^2;
-    ``working_space`` (deflection / stroke)^2; ``effort`` (current / I_max)^2. Weights
-    (``reward_weights``) default to comfort 1, road_holding 10, working_space 1, effort 0.1.
-    ``info["reward_<term>"]`` holds each weighted term with its sign; they add up to the reward
-    exactly.
+    ``working_space`` (deflection / stroke)^2; ``effort`` (current / I_max)^2; ``comfort_wk``
+    a_w^2 [m^2/s^4], z_s'' through the Wk filter (the quantity of the episode's a_w).
+    Weights (``reward_weights``) default to comfort 1, road_holding 10, working_space 1,
+    effort 0.1, comfort_wk 0. ``info["reward_<term>"]`` holds each weighted term with its sign;
+    they add up to the reward exactly.
 
     ## Starting State
 
@@ -92,7 +120,11 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
     - ``damper``: a ``Damper`` (``PolynomialMRDamper()`` by default; ``LinearDamper(c)``).
     - ``road``: a ``Road`` or a name such as ``"iso-C"`` or ``"iso-D-72"`` (72 km/h).
     - ``sim_dt`` [s], ``control_dt`` [s] (a whole multiple of sim_dt), ``duration`` [s].
-    - ``observation``: a sequence of signal names.
+    - ``observation``: a sequence of signal and group names.
+    - ``preview_time`` [s] (0.5), ``preview_points`` (10): the preview, with a preview group
+      observed (the points a whole number of sim_dt apart).
+    - ``observation_noise``: sensor noise std per observed name or entry.
+    - ``action``: ``"current"`` (default) or ``"force"``; ``max_force`` [N] with the latter.
     - ``reward_weights``: a mapping of cost term to weight (missing terms take the defaults).
     - ``render_mode``: ``None`` or ``"rgb_array"`` (a drawing of the car on the road).
 
@@ -106,7 +138,9 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
       ISO 8608 roads by shaping filter, generated as the episode runs (``method="harmonic"``
       keeps the harmonic superposition); episode metrics at the physics rate; the env
       truncates itself at ``duration`` (no registered TimeLimit); ``render_fps`` is the control
-      rate; ``sim_dt`` outside RK4's stability region is refused.
+      rate; ``sim_dt`` outside RK4's stability region is refused. Options added: the
+      ``comfort_wk`` reward term (weight 0 by default) and ``wk_state`` observation, road
+      preview, observation noise, the force action.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 200}
@@ -120,7 +154,7 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
         self.task = make_task(**task)
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": 1.0 / self.task.control_dt}
-        self.action_space = spaces.Box(0.0, self.task.max_current, (1,), np.float32)
+        self.action_space = action_space_for(self.task)
         self.observation_space = observation_space_for(self.task)
         self._sim = Simulation(self.task, 1)
         self._clipped = 0
@@ -153,7 +187,7 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
         if self._needs_reset:
             raise RuntimeError("the episode is over (or never started): call reset() first")
         sim = self._sim
-        command, clipped = check_command(action, self.task.max_current)
+        command, clipped = action_to_command(self.task, action, sim.cars.signals[:, :1])
         self._clipped += clipped
         sim.cars.command[0] = command
         observation, ended = sim.advance()

@@ -32,11 +32,11 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from .dynamics import N_COSTS, Physics, _forces, _rk4_step, _store_force_signals, _store_state_signals
-from .road_filter import road_filter_step
+from .dynamics import N_COSTS, N_SIGNALS, Physics, _forces, _rk4_step, _store_force_signals, _store_state_signals
+from .road_filter import road_filter_step, road_noise
 
 __all__ = ["Plant", "Cars", "Streams", "TOTAL_NAMES", "N_TOTALS", "N_WK_SECTIONS", "advance",
-           "PARALLEL_THRESHOLD"]
+           "PARALLEL_THRESHOLD", "WK_ROW", "PREVIEW_ROW", "observe", "start_preview"]
 
 # The batch loop touches a dozen array rows; LLVM's default budget of run-time alias checks
 # (128) is too small for it and leaves the loop scalar. Raising it changes no result.
@@ -67,6 +67,11 @@ TOTAL_NAMES: tuple[str, ...] = (
 N_TOTALS = len(TOTAL_NAMES)
 N_WK_SECTIONS = 4  # Wk = four biquads; two states each (transposed direct form II)
 
+# Rows of ``Cars.signals`` after dynamics.SIGNAL_NAMES: the Wk filter states (when observed),
+# then the preview: road heights at the preview points, then road velocities there.
+WK_ROW = N_SIGNALS
+PREVIEW_ROW = N_SIGNALS + 2 * N_WK_SECTIONS
+
 PARALLEL_THRESHOLD = 256  # cars; below it the serial build is faster
 BLOCK = 128               # least cars per thread
 
@@ -85,6 +90,11 @@ class Plant(NamedTuple):
     sim_dt: float                      # RK4 step [s]
     substeps: int                      # RK4 steps per control period
     max_periods: int                   # truncation length [periods]
+    observe_wk: bool                   # copy the Wk states into signal rows WK_ROW..
+    preview_stride: int                # RK4 steps between preview points
+    preview_points: int                # preview points (0: no preview)
+    observation_noise: NDArray[np.float64]  # (k,) std of each observation column
+    noisy: bool                        # any observation_noise > 0
 
 
 class Cars(NamedTuple):
@@ -95,7 +105,7 @@ class Cars(NamedTuple):
     command: NDArray[np.float64]       # (n,) current held over the period [A]
     active: NDArray[np.bool_]          # (n,) cars to advance
     period: NDArray[np.int64]          # (n,) periods done in each car's episode
-    signals: NDArray[np.float64]       # (N_SIGNALS, n) at each car's current time
+    signals: NDArray[np.float64]       # (PREVIEW_ROW + 2 points, n) at each car's current time
     returns: NDArray[np.float64]       # (1 + N_COSTS, n) reward, then -weight * cost terms
     flags: NDArray[np.bool_]           # (2, n) terminated (non-finite), truncated
     observation: NDArray[np.float32]   # (n, k) the observed signal rows
@@ -114,6 +124,10 @@ class Streams(NamedTuple):
     scratch: NDArray[np.float64]       # (4, n) body_acc, tire force, deflection, current of a step
     wk_state: NDArray[np.float64]      # (2 N_WK_SECTIONS, n) Wk filter states
     totals: NDArray[np.float64]        # (N_TOTALS, n) episode totals, TOTAL_NAMES
+    lead_state: NDArray[np.float64]    # (2, n) the road filter at the farthest preview point
+    preview_ring: NDArray[np.float64]  # (2, reach + 1, n) road height, velocity at RK4 step m
+                                       #   in row m % (reach + 1), up to the farthest point
+    noise_key: NDArray[np.uint64]      # (n,) key of each car's observation noise
 
 
 @njit(cache=True)
@@ -147,9 +161,10 @@ def _biquad(sections: NDArray[np.float64], k: int, wk: NDArray[np.float64], i: i
 @njit(cache=True, inline="always")
 def _comfort_totals(sections: NDArray[np.float64], wk: NDArray[np.float64],
                     totals: NDArray[np.float64], scratch: NDArray[np.float64],
-                    first: np.uint64, last: np.uint64) -> None:
+                    returns: NDArray[np.float64], first: np.uint64, last: np.uint64) -> None:
     """Body acceleration (scratch row 0) through Wk (four sections, written out: a loop over
-    them keeps LLVM from vectorising over the cars); its squares, fourth powers and peak."""
+    them keeps LLVM from vectorising over the cars); its squares, fourth powers and peak, and
+    a_w^2 into the period's comfort_wk cost (returns row 5; idle cars' is zeroed later)."""
     for i in range(first, last):
         body_acc = scratch[0, i]
         acc_w = _biquad(sections, 0, wk, i, body_acc)
@@ -159,6 +174,7 @@ def _comfort_totals(sections: NDArray[np.float64], wk: NDArray[np.float64],
         acc_w_sq = acc_w * acc_w
         totals[T_ACC_SQ, i] += body_acc * body_acc
         totals[T_ACC_W_SQ, i] += acc_w_sq
+        returns[5, i] += acc_w_sq
         totals[T_ACC_W_4, i] += acc_w_sq * acc_w_sq
         totals[T_ACC_PEAK, i] = max(totals[T_ACC_PEAK, i], abs(body_acc))
 
@@ -295,7 +311,7 @@ def advance_block(plant: Plant, cars: Cars, streams: Streams, lo: int, hi: int) 
             scratch[3, i] = ncur
         # episode totals at the physics rate, in narrow loops of their own (with the RK4 step,
         # or all in one, LLVM's alias checks overflow and the loops stay scalar)
-        _comfort_totals(sections, wk, totals, scratch, first, last)
+        _comfort_totals(sections, wk, totals, scratch, returns, first, last)
         _road_totals(totals, scratch, plant.stroke, plant.static_load, first, last)
         if lag:  # the applied current moves within the period
             _current_totals(totals, scratch, plant.switch_threshold, 1.0, first, last)
@@ -319,11 +335,13 @@ def advance_block(plant: Plant, cars: Cars, streams: Streams, lo: int, hi: int) 
         r1 = -plant.weights[1] * (returns[2, i] * inv_sub)
         r2 = -plant.weights[2] * (returns[3, i] * inv_sub)
         r3 = -plant.weights[3] * (returns[4, i] * inv_sub)
-        returns[0, i] = r0 + r1 + r2 + r3 if on else 0.0
+        r4 = -plant.weights[4] * (returns[5, i] * inv_sub)
+        returns[0, i] = r0 + r1 + r2 + r3 + r4 if on else 0.0
         returns[1, i] = r0 if on else 0.0
         returns[2, i] = r1 if on else 0.0
         returns[3, i] = r2 if on else 0.0
         returns[4, i] = r3 if on else 0.0
+        returns[5, i] = r4 if on else 0.0
         finite = (math.isfinite(state[0, i]) & math.isfinite(state[1, i])
                   & math.isfinite(state[2, i]) & math.isfinite(state[3, i])
                   & math.isfinite(state[4, i]))
@@ -332,12 +350,91 @@ def advance_block(plant: Plant, cars: Cars, streams: Streams, lo: int, hi: int) 
         flags[1, i] = (finite & (done >= plant.max_periods)) if on else False
         period[i] = done if on else period[i]
         ended += (flags[0, i] | flags[1, i]) if on else False
-    observed = cars.observation_index
-    observation = cars.observation
-    for i in range(first, last):
-        for q in range(observed.size):
-            observation[i, q] = signals[observed[q], i] if active[i] else 0.0
+    if plant.observe_wk:
+        for q in range(2 * N_WK_SECTIONS):
+            for i in range(first, last):
+                signals[WK_ROW + q, i] = wk[q, i]
+    if plant.preview_points > 0:  # the lead filter one period further, then the preview rows
+        reach = plant.preview_stride * plant.preview_points
+        for i in range(lo, hi):
+            if active[i]:
+                now = period[i] * n_sub
+                _lead_advance(streams, i, now + reach - n_sub + 1, now + reach)
+                _store_preview(signals, streams.preview_ring, i, now, plant.preview_stride,
+                               plant.preview_points)
+    observe(plant, cars, streams.noise_key, cars.active, lo, hi)
     return ended
+
+
+@njit(cache=True, inline="always")
+def _lead_advance(streams: Streams, i: int, m_first: int, m_last: int) -> None:
+    """Car i's road at RK4 steps m_first..m_last into the preview ring: the table plus the
+    filter run ahead by the same steps, noise and arithmetic as the car's own stream in
+    ``advance_block`` (so the car meets exactly these values ``reach`` steps later)."""
+    table, ring = streams.road_table, streams.preview_ring
+    column, key = streams.road_column[i], streams.road_key[i]
+    coefficients = streams.road_coefficients
+    rows = ring.shape[1]
+    tabulated = table.shape[0] > 1
+    height, velocity = streams.lead_state[0, i], streams.lead_state[1, i]
+    for m in range(m_first, m_last + 1):
+        height, velocity = road_filter_step(height, velocity, coefficients, i, key, 2 * m - 2)
+        height, velocity = road_filter_step(height, velocity, coefficients, i, key, 2 * m - 1)
+        table_height = table[2 * m, 0, column] if tabulated else 0.0
+        table_velocity = table[2 * m, 1, column] if tabulated else 0.0
+        ring[0, m % rows, i] = table_height + height
+        ring[1, m % rows, i] = table_velocity + velocity
+    streams.lead_state[0, i] = height
+    streams.lead_state[1, i] = velocity
+
+
+@njit(cache=True, inline="always")
+def _store_preview(signals: NDArray[np.float64], ring: NDArray[np.float64], i: int, now: int,
+                   stride: int, points: int) -> None:
+    """Signal rows PREVIEW_ROW..: car i's road height, then velocity, at RK4 steps
+    now + j stride, j = 1..points (read from the ring)."""
+    rows = ring.shape[1]
+    for j in range(points):
+        m = (now + (j + 1) * stride) % rows
+        signals[PREVIEW_ROW + j, i] = ring[0, m, i]
+        signals[PREVIEW_ROW + points + j, i] = ring[1, m, i]
+
+
+@njit(cache=True)
+def start_preview(plant: Plant, cars: Cars, streams: Streams, reset: NDArray[np.intp]) -> None:
+    """Fill the preview ring of the ``reset`` cars (at step 0, their road stream started) up
+    to the farthest preview point, and their preview signal rows."""
+    reach = plant.preview_stride * plant.preview_points
+    table, ring = streams.road_table, streams.preview_ring
+    for i in reset:
+        streams.lead_state[0, i] = streams.road_state[0, i]
+        streams.lead_state[1, i] = streams.road_state[1, i]
+        column = streams.road_column[i]
+        ring[0, 0, i] = table[0, 0, column] + streams.road_state[0, i]
+        ring[1, 0, i] = table[0, 1, column] + streams.road_state[1, i]
+        _lead_advance(streams, i, 1, reach)
+        _store_preview(cars.signals, ring, i, 0, plant.preview_stride, plant.preview_points)
+
+
+@njit(cache=True, inline="always")
+def observe(plant: Plant, cars: Cars, noise_key: NDArray[np.uint64], active: NDArray[np.bool_],
+            lo: int, hi: int) -> None:
+    """The observation rows lo..hi: the observed signal rows, plus each column's noise std
+    times a unit-variance deviate of the car's noise stream (counter: period x column); zeros
+    for the cars not ``active``."""
+    observed, observation, signals = cars.observation_index, cars.observation, cars.signals
+    k = observed.size
+    for i in range(lo, hi):
+        for q in range(k):
+            observation[i, q] = signals[observed[q], i] if active[i] else 0.0
+    if plant.noisy:
+        noise = plant.observation_noise
+        for i in range(lo, hi):
+            if active[i]:
+                base = cars.period[i] * k
+                for q in range(k):
+                    deviate, _ = road_noise(noise_key[i], base + q)
+                    observation[i, q] = signals[observed[q], i] + noise[q] * deviate
 
 
 _POOL: ThreadPoolExecutor | None = None

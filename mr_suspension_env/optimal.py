@@ -45,6 +45,8 @@ __all__ = [
     "OptimalResult",
     "CasadiModel",
     "casadi_model",
+    "WindowProblem",
+    "rollout",
     "optimal_currents",
     "evaluate_currents",
     "road_samples_for",
@@ -308,7 +310,7 @@ def casadi_model(task: SuspensionTask | Mapping[str, Any], wk: bool = True,
 
 # ----------------------------------------------------------------------------- evaluation
 
-def _rollout(model: CasadiModel, x0: NDArray[np.float64], currents: NDArray[np.float64],
+def rollout(model: CasadiModel, x0: NDArray[np.float64], currents: NDArray[np.float64],
              road: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """(states after each period, sums (4, n), deflections (substeps, n)) of ``currents``."""
     states, sums, deflections = model.rollout(currents.size)(x0, currents[None, :], road)
@@ -337,7 +339,7 @@ def evaluate_currents(task: SuspensionTask | Mapping[str, Any], road_samples: Ar
     model = casadi_model(task) if model is None else model
     road = _road_matrix(task, road_samples)
     u = _check_currents(task, currents)
-    _, sums, deflections = _rollout(model, _initial_state(road, model.n_state == 12), u, road)
+    _, sums, deflections = rollout(model, _initial_state(road, model.n_state == 12), u, road)
     return _metrics(model, sums, deflections)
 
 
@@ -405,7 +407,7 @@ class OptimalResult:
         return math.sqrt(self.value)
 
 
-class _WindowProblem:
+class WindowProblem:
     """The multiple-shooting NLP over n periods, built once and solved from any start.
 
     Variables of period k: the current I_k and the state x_{k+1} at its end (the start x_0 is
@@ -559,7 +561,7 @@ def optimal_currents(task: SuspensionTask | Mapping[str, Any], road_samples: Arr
 
     model = casadi_model(task, wk=objective == "body_acc_wk_rms", jit=jit)
     x0 = _initial_state(road, model.n_state == 12)
-    problems: dict[int, _WindowProblem] = {}
+    problems: dict[int, WindowProblem] = {}
     currents = np.empty(n)
     x, prior = x0.copy(), np.zeros(3)
     leftover = np.empty(0)
@@ -569,11 +571,11 @@ def optimal_currents(task: SuspensionTask | Mapping[str, Any], road_samples: Arr
         length = min(size, n - start)
         last = start + length == n
         if length not in problems:
-            problems[length] = _WindowProblem(model, length, objective, dlc_limit,
+            problems[length] = WindowProblem(model, length, objective, dlc_limit,
                                               deflection_limit, options)
         part = road[:, start:start + length]
         guess = np.concatenate([leftover, guess_all[start + leftover.size:start + length]])
-        states, sums, _ = _rollout(model, x, guess, part)
+        states, sums, _ = rollout(model, x, guess, part)
         guess_mean = (prior[0] + sums[2].sum()) / (prior[2] + length * task.n_sub)
         solved, status, ok, its, viol = problems[length].solve(x, part, prior, guess, states,
                                                                guess_mean)
@@ -584,7 +586,7 @@ def optimal_currents(task: SuspensionTask | Mapping[str, Any], road_samples: Arr
         kept = length if last else keep
         currents[start:start + kept] = solved[:kept]
         leftover = solved[kept:]
-        states, sums, _ = _rollout(model, x, solved[:kept], part[:, :kept])
+        states, sums, _ = rollout(model, x, solved[:kept], part[:, :kept])
         x = states[:, -1]
         prior += np.array([sums[2].sum(), sums[3].sum(), kept * task.n_sub])
         start += kept
@@ -594,9 +596,9 @@ def optimal_currents(task: SuspensionTask | Mapping[str, Any], road_samples: Arr
     row, count = _SUM_ROW[objective], n * task.n_sub
 
     def value_of(u: NDArray[np.float64]) -> float:
-        return float(_rollout(scorer, start_state, u, road)[1][row].sum() / count)
+        return float(rollout(scorer, start_state, u, road)[1][row].sum() / count)
 
-    _, sums, deflections = _rollout(scorer, start_state, currents, road)
+    _, sums, deflections = rollout(scorer, start_state, currents, road)
     failed = [status for status, ok in statuses if not ok]
     return OptimalResult(
         currents=currents, objective=objective, value=float(sums[row].sum() / count),

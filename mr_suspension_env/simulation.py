@@ -22,10 +22,12 @@ from numpy.typing import NDArray
 from .damper import Damper, PolynomialMRDamper
 from .dynamics import (COST_NAMES, N_COSTS, N_SIGNALS, SIGNAL_INDEX, SIGNAL_NAMES,
                        QuarterCarModel, physics_substeps)
-from .kernel import N_TOTALS, N_WK_SECTIONS, Cars, Plant, Streams, advance, compiled_block
+from .kernel import (N_TOTALS, N_WK_SECTIONS, PREVIEW_ROW, WK_ROW, Cars, Plant, Streams, advance,
+                     compiled_block, observe, start_preview)
 from .metrics import wk_bilinear_sos
 from .road_filter import N_FILTER_COEFFS
 from .params import QuarterCarParams, check_nonnegative, check_positive
+from .validation import check_count
 from .roads import ISO8608, Road, RoadRealisation, make_road, stream_draws
 from .stability import check_sim_dt
 
@@ -42,6 +44,19 @@ __all__ = [
 #: Signals an observation may contain (any subset, any order), all SI: see dynamics.SIGNAL_NAMES.
 OBSERVABLE_SIGNALS: tuple[str, ...] = SIGNAL_NAMES
 
+#: Observation names that stand for several entries: the eight ISO 2631-1 Wk filter states
+#: (``wk_state_0`` .. ``wk_state_7``, m/s^2 scale), and the road height [m] or velocity [m/s] at
+#: the preview points t + j preview_time / preview_points, j = 1 .. preview_points
+#: (``road_preview_1`` .. , ``road_velocity_preview_1`` ..).
+OBSERVATION_GROUPS: tuple[str, ...] = ("wk_state", "road_preview", "road_velocity_preview")
+PREVIEW_GROUPS = ("road_preview", "road_velocity_preview")
+DEFAULT_PREVIEW_TIME = 0.5   # [s]
+DEFAULT_PREVIEW_POINTS = 10
+#: Actions: the coil current [A] (default), or the desired damper force [N], realised through
+#: the damper's exact inverse at the deflection rate of the control instant.
+ACTIONS: tuple[str, ...] = ("current", "force")
+DEFAULT_MAX_FORCE = 4000.0   # [N], bound of the force action
+
 #: The default observation: what a semi-active controller can measure on a car.
 DEFAULT_OBSERVATION: tuple[str, ...] = (
     "deflection", "deflection_rate", "body_vel", "body_acc", "wheel_vel", "current")
@@ -49,7 +64,7 @@ DEFAULT_OBSERVATION: tuple[str, ...] = (
 #: Default weights of the cost terms (reward = -sum of weight * term). Chosen so that comfort
 #: dominates and the other terms are of order 0.1-1 of it on an ISO class C road at 20 m/s.
 DEFAULT_REWARD_WEIGHTS: Mapping[str, float] = MappingProxyType(
-    {"comfort": 1.0, "road_holding": 10.0, "working_space": 1.0, "effort": 0.1})
+    {"comfort": 1.0, "road_holding": 10.0, "working_space": 1.0, "effort": 0.1, "comfort_wk": 0.0})
 
 
 class FrozenMapping(dict):
@@ -90,9 +105,22 @@ class SuspensionTask:
     duration : float
         Episode length [s], a whole multiple of ``control_dt``.
     observation : sequence of str
-        Names of the observed signals (``OBSERVABLE_SIGNALS``).
+        Names of the observed signals (``OBSERVABLE_SIGNALS``) or groups (``OBSERVATION_GROUPS``).
     reward_weights : mapping
         Weights of the cost terms ``COST_NAMES``; missing names take the defaults.
+    preview_time : float
+        Farthest preview point [s] ahead (default 0.5 s); only with a preview group observed.
+    preview_points : int
+        Preview points, equally spaced up to preview_time (default 10), each a whole number of
+        sim_dt ahead; only with a preview group observed.
+    observation_noise : mapping or sequence of float
+        Std of additive sensor noise, in each signal's unit: {observation name: std} (a group's
+        std applies to all its entries), or one std per ``observation`` name or per entry.
+        Stored per entry, in ``observation_names`` order.
+    action : "current" or "force"
+        What the action is (``ACTIONS``).
+    max_force : float
+        Bound of the force action [N] (default 4000 N); only with ``action="force"``.
     """
 
     params: QuarterCarParams = field(default_factory=QuarterCarParams)
@@ -103,8 +131,16 @@ class SuspensionTask:
     duration: float = 10.0
     observation: Sequence[str] = DEFAULT_OBSERVATION
     reward_weights: Mapping[str, float] | None = None
+    preview_time: float | None = None
+    preview_points: int | None = None
+    observation_noise: Mapping[str, float] | Sequence[float] | None = None
+    action: str = "current"
+    max_force: float | None = None
 
     model: QuarterCarModel = field(init=False, repr=False, compare=False)
+    observation_names: tuple[str, ...] = field(init=False, repr=False, compare=False)
+    preview_count: int = field(init=False, repr=False, compare=False)
+    preview_stride: int = field(init=False, repr=False, compare=False)
     n_sub: int = field(init=False, repr=False, compare=False)
     n_steps: int = field(init=False, repr=False, compare=False)
     observation_index: NDArray[np.intp] = field(init=False, repr=False, compare=False)
@@ -133,9 +169,14 @@ class SuspensionTask:
         else:
             raise TypeError(f"road must be a Road, a road name or a sequence of them, got {self.road!r}")
         set_(self, "observation", self._check_observation(self.observation))
-        index = np.array([SIGNAL_INDEX[s] for s in self.observation], dtype=np.intp)
+        self._set_preview()
+        names, rows = self._expand_observation()
+        set_(self, "observation_names", names)
+        index = np.array(rows, dtype=np.intp)
         index.setflags(write=False)
         set_(self, "observation_index", index)
+        set_(self, "observation_noise", self._check_noise(self.observation_noise))
+        self._set_action()
         set_(self, "reward_weights", self._check_weights(self.reward_weights))
         weights = np.array([self.reward_weights[k] for k in COST_NAMES])
         weights.setflags(write=False)
@@ -148,12 +189,114 @@ class SuspensionTask:
         names = tuple(observation)
         if not names:
             raise ValueError("observation must name at least one signal")
-        unknown = [s for s in names if s not in SIGNAL_INDEX]
+        unknown = [s for s in names if s not in SIGNAL_INDEX and s not in OBSERVATION_GROUPS]
         if unknown:
-            raise ValueError(f"unknown observation signal(s) {unknown}; choose from {list(OBSERVABLE_SIGNALS)}")
+            raise ValueError(f"unknown observation signal(s) {unknown}; choose from "
+                             f"{list(OBSERVABLE_SIGNALS)} or the groups {list(OBSERVATION_GROUPS)}")
         if len(set(names)) != len(names):
             raise ValueError(f"observation names a signal twice: {list(names)}")
         return names
+
+    def _set_preview(self) -> None:
+        """preview_time [s] and preview_points: defaults if a preview group is observed, refused
+        otherwise; the points must lie a whole number of sim_dt apart."""
+        set_ = object.__setattr__
+        wanted = any(name in PREVIEW_GROUPS for name in self.observation)
+        if not wanted:
+            if self.preview_time is not None or self.preview_points is not None:
+                raise ValueError("preview_time and preview_points need a preview in the observation: "
+                                 f"add one of {list(PREVIEW_GROUPS)} to observation")
+            set_(self, "preview_count", 0)
+            set_(self, "preview_stride", 0)
+            return
+        time = DEFAULT_PREVIEW_TIME if self.preview_time is None else self.preview_time
+        time = check_positive("preview_time", time)
+        points = check_count("preview_points", DEFAULT_PREVIEW_POINTS if self.preview_points is None
+                             else self.preview_points, minimum=1)
+        stride = time / int(points) / self.sim_dt
+        if abs(stride - round(stride)) > 1e-9 * max(1.0, stride) or round(stride) < 1:
+            raise ValueError(f"preview points must lie a whole number of sim_dt ({self.sim_dt!r} s) "
+                             f"apart: preview_time / preview_points = {time / int(points)!r} s")
+        set_(self, "preview_time", time)
+        set_(self, "preview_points", points)
+        set_(self, "preview_count", points)
+        set_(self, "preview_stride", int(round(stride)))
+
+    def _expand_observation(self) -> tuple[tuple[str, ...], list[int]]:
+        """The entry names of the observation (groups expanded) and their signal rows."""
+        names: list[str] = []
+        rows: list[int] = []
+        points = self.preview_count
+        for name in self.observation:
+            if name == "wk_state":
+                names += [f"wk_state_{q}" for q in range(2 * N_WK_SECTIONS)]
+                rows += [WK_ROW + q for q in range(2 * N_WK_SECTIONS)]
+            elif name in PREVIEW_GROUPS:
+                offset = PREVIEW_ROW + (points if name == "road_velocity_preview" else 0)
+                names += [f"{name}_{j + 1}" for j in range(points)]
+                rows += [offset + j for j in range(points)]
+            else:
+                names.append(name)
+                rows.append(SIGNAL_INDEX[name])
+        return tuple(names), rows
+
+    def _check_noise(self, noise: Mapping[str, float] | Sequence[float] | None) -> tuple[float, ...]:
+        """Sensor noise std per observation entry (observation_names order)."""
+        sizes = [self.group_size(name) for name in self.observation]
+        if noise is None:
+            return (0.0,) * len(self.observation_names)
+        if isinstance(noise, Mapping):
+            unknown = sorted(set(noise) - set(self.observation))
+            if unknown:
+                raise ValueError(f"observation_noise names {unknown}, which are not observed; "
+                                 f"the observation is {list(self.observation)}")
+            per_name = [noise.get(name, 0.0) for name in self.observation]
+        elif isinstance(noise, (Sequence, np.ndarray)) and not isinstance(noise, str):
+            per_entry = len(self.observation_names)
+            if np.ndim(noise) != 1 or len(noise) not in (len(self.observation), per_entry):
+                raise ValueError(
+                    f"observation_noise must hold one std per observation name ({len(self.observation)}) "
+                    f"or per entry ({per_entry}), got shape {np.shape(noise)}")
+            if len(noise) == per_entry:
+                return tuple(check_nonnegative(f"observation_noise[{k}]", v) for k, v in enumerate(noise))
+            per_name = list(noise)
+        else:
+            raise TypeError(f"observation_noise must be a mapping of observation name to std, "
+                            f"or a sequence of stds, got {noise!r}")
+        stds = [check_nonnegative(f"observation_noise[{name!r}]", value)
+                for name, value in zip(self.observation, per_name)]
+        return tuple(std for std, size in zip(stds, sizes) for _ in range(size))
+
+    def group_size(self, name: str) -> int:
+        """Entries of observation name ``name`` (1 for a signal)."""
+        if name == "wk_state":
+            return 2 * N_WK_SECTIONS
+        return self.preview_count if name in PREVIEW_GROUPS else 1
+
+    def _set_action(self) -> None:
+        if self.action not in ACTIONS:
+            raise ValueError(f"action must be one of {list(ACTIONS)}, got {self.action!r}")
+        if self.action == "current":
+            if self.max_force is not None:
+                raise ValueError('max_force bounds the force action: pass action="force" with it')
+            return
+        max_force = DEFAULT_MAX_FORCE if self.max_force is None else self.max_force
+        object.__setattr__(self, "max_force", check_positive("max_force", max_force))
+
+    @property
+    def preview_reach(self) -> int:
+        """RK4 steps from a car's time to its farthest preview point (0: no preview)."""
+        return self.preview_stride * self.preview_count
+
+    @property
+    def preview_offsets(self) -> tuple[float, ...]:
+        """Times [s] ahead of the preview points."""
+        return tuple((j + 1) * self.preview_stride * self.sim_dt for j in range(self.preview_count))
+
+    @property
+    def table_rows(self) -> int:
+        """Half-step rows of a tabulated road: the episode's and the preview beyond its end."""
+        return self.n_samples + 2 * self.preview_reach
 
     @staticmethod
     def _check_weights(weights: Mapping[str, float] | None) -> Mapping[str, float]:
@@ -195,7 +338,11 @@ class SuspensionTask:
             max_current=self.max_current, switch_threshold=self.switch_threshold,
             weights=self.weights, wk_sections=wk_bilinear_sos(self.sim_dt, band_limit=band_limit),
             sim_dt=self.sim_dt, substeps=self.n_sub,
-            max_periods=self.n_steps if max_periods is None else int(max_periods))
+            max_periods=self.n_steps if max_periods is None else int(max_periods),
+            observe_wk="wk_state" in self.observation, preview_stride=self.preview_stride,
+            preview_points=self.preview_count,
+            observation_noise=np.array(self.observation_noise, dtype=np.float64),
+            noisy=any(std > 0.0 for std in self.observation_noise))
 
     def road_for(self, car: int) -> Road:
         """The road profile of car ``car`` (the same for all unless a sequence was given)."""
@@ -223,8 +370,13 @@ class TaskDescription:
 
     @property
     def observation_names(self) -> tuple[str, ...]:
-        """Names of the observation entries, in order."""
-        return self.task.observation  # type: ignore[return-value]
+        """Names of the observation entries, in order (groups expanded)."""
+        return self.task.observation_names
+
+    @property
+    def preview_offsets(self) -> tuple[float, ...]:
+        """Times [s] ahead of the preview entries (empty without preview)."""
+        return self.task.preview_offsets
 
     @property
     def params(self) -> QuarterCarParams:
@@ -271,11 +423,12 @@ class Simulation:
         self.max_periods = task.n_steps if max_periods is None else min(task.n_steps, int(max_periods))
         self.parallel = bool(parallel)
         self.plant = task.plant(self.max_periods)
-        k = len(task.observation)
+        k = len(task.observation_names)
         self.cars = Cars(
             state=task.model.initial_state(n), command=np.zeros(n),
             active=np.ones(n, dtype=np.bool_), period=np.zeros(n, dtype=np.int64),
-            signals=np.zeros((N_SIGNALS, n)), returns=np.zeros((1 + N_COSTS, n)),
+            signals=np.zeros((PREVIEW_ROW + 2 * task.preview_count, n)),
+            returns=np.zeros((1 + N_COSTS, n)),
             flags=np.zeros((2, n), dtype=np.bool_), observation=np.zeros((n, k), dtype=np.float32),
             observation_index=task.observation_index)
         self._half_step = 0.5 * task.sim_dt
@@ -287,7 +440,10 @@ class Simulation:
             road_key=np.zeros(n, dtype=np.uint64), road_table=np.zeros((1, 2, 1)),
             road_column=np.zeros(n, dtype=np.intp),
             road_window=np.zeros((2 * task.n_sub + 1, 2, n)), scratch=np.zeros((4, n)),
-            wk_state=np.zeros((2 * N_WK_SECTIONS, n)), totals=np.zeros((N_TOTALS, n)))
+            wk_state=np.zeros((2 * N_WK_SECTIONS, n)), totals=np.zeros((N_TOTALS, n)),
+            lead_state=np.zeros((2, n)), preview_ring=np.zeros((2, task.preview_reach + 1, n)),
+            noise_key=np.zeros(n, dtype=np.uint64))
+        self._everyone = np.ones(n, dtype=np.bool_)
         # streamed roads: each car's filter coefficients and start factor, looked up once
         self._streamed = np.zeros(n, dtype=np.bool_)
         self._coefficients = np.zeros((N_FILTER_COEFFS, n))
@@ -313,8 +469,14 @@ class Simulation:
     # ------------------------------------------------------------------ roads
 
     def _samples(self, realisation: RoadRealisation) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Heights [m] and velocities [m/s] of a realisation on the episode's half-step grid."""
-        return realisation.sample(0.0, self._half_step, self.task.n_samples)
+        """Heights [m] and velocities [m/s] of a realisation on the half-step grid of the
+        episode and the preview beyond its end."""
+        return realisation.sample(0.0, self._half_step, self.task.table_rows)
+
+    @property
+    def _road_duration(self) -> float:
+        """Length of a tabulated realisation [s]: the episode and the preview beyond it."""
+        return self.task.duration + self.task.preview_reach * self.task.sim_dt
 
     def _tabulate(self, car: int, road: Road | None, rng: np.random.Generator | None = None) -> None:
         """Point car ``car`` at a table column holding ``road`` (None: column 0, zeros).
@@ -327,20 +489,20 @@ class Simulation:
             column = 0
         elif road.is_random:
             column = self._private.setdefault(car, self._new_column())
-            self._fill(column, road.realise(rng, self.task.duration,
+            self._fill(column, road.realise(rng, self._road_duration,
                                             sample_interval=self._half_step))
         elif road in self._shared:
             column = self._shared[road]
         else:
             column = self._shared[road] = self._new_column()
-            self._fill(column, road.realise(None, self.task.duration))
+            self._fill(column, road.realise(None, self._road_duration))
         self.streams.road_column[car] = column
         self._tabulated[car] = road
 
     def _new_column(self) -> int:
         """Append a zero column to the road table (the first also gives it its rows)."""
         table = self.streams.road_table
-        rows = self.task.n_samples
+        rows = self.task.table_rows
         grown = np.zeros((rows, 2, table.shape[2] + 1))
         if table.shape[0] == rows:
             grown[:, :, :-1] = table
@@ -373,16 +535,20 @@ class Simulation:
                 coefficients = np.repeat(road.filter_coefficients(h)[:, None], cars.size, axis=1)
                 factors = np.repeat(np.array(road.start_factor)[:, None], cars.size, axis=1)
         keys = np.zeros(cars.size, dtype=np.uint64)
+        noise_keys = np.zeros(cars.size, dtype=np.uint64)
         eta = np.zeros((2, cars.size))
+        noisy = self.plant.noisy
         for k, (car, rng) in enumerate(zip(cars.tolist(), rngs, strict=True)):
             if streamed[k]:  # the draws only; the rest is vectorised below
                 keys[k], eta[0, k], eta[1, k] = stream_draws(rng)
                 if self._tabulated[car] is not None:
                     self._tabulate(car, None)
-                continue
-            profile = task.road_for(car) if road is None else road
-            if profile.is_random or self._tabulated[car] != profile:
-                self._tabulate(car, profile, rng)  # (random: a new realisation)
+            else:
+                profile = task.road_for(car) if road is None else road
+                if profile.is_random or self._tabulated[car] != profile:
+                    self._tabulate(car, profile, rng)  # (random: a new realisation)
+            if noisy:  # after the road's draws: a seed gives the same road with or without noise
+                noise_keys[k] = rng.integers(0, np.iinfo(np.uint64).max, dtype=np.uint64, endpoint=True)
         streams = self.streams  # the table may have grown
         on = cars[streamed]
         streams.road_key[cars] = keys
@@ -405,15 +571,21 @@ class Simulation:
         c.flags[:, cars] = False
         streams.wk_state[:, cars] = 0.0
         streams.totals[:, cars] = 0.0
+        streams.noise_key[cars] = noise_keys
         self._over[cars] = False
         self._n_over = int(np.count_nonzero(self._over))
         row = task.model.signals(c.state[:, cars], start_height, start_velocity)
         for k, name in enumerate(SIGNAL_NAMES):
             c.signals[k, cars] = row[name]
+        c.signals[WK_ROW:PREVIEW_ROW, cars] = 0.0
+        if task.preview_count:
+            start_preview(self.plant, c, streams, cars)
 
     def observation(self) -> NDArray[np.float32]:
-        """(n, k) float32 observations of the current signals (a new array)."""
-        return self.cars.signals[self.task.observation_index].T.astype(np.float32)
+        """(n, k) float32 observations of the current signals, with the sensor noise if any
+        (a new array)."""
+        observe(self.plant, self.cars, self.streams.noise_key, self._everyone, 0, self.n)
+        return self.cars.observation.copy()
 
     def advance(self, active: NDArray[np.bool_] | None = None) -> tuple[NDArray[np.float32], int]:
         """One control period for every car (or those with ``active`` True), each at its own
@@ -455,69 +627,3 @@ class Simulation:
 def _streamed(road: Road) -> bool:
     """True for roads the kernel generates on the fly (ISO 8608 by shaping filter)."""
     return isinstance(road, ISO8608) and road.method == "filter"
-
-
-@njit(cache=True)
-def _clip_into(actions: NDArray[np.floating], max_current: float, count_limit: float,
-               out: NDArray[np.float64], clipped: NDArray[np.bool_]) -> int:
-    """out = actions[:, 0] clipped to [0, max_current], marking those below 0 or above
-    count_limit as clipped; returns the count of non-finite actions (then out is incomplete)."""
-    bad = 0
-    for i in range(out.size):
-        value = float(actions[i, 0])
-        if not math.isfinite(value):
-            bad += 1
-        low = value < 0.0
-        high = value > max_current
-        clipped[i] = low or value > count_limit
-        out[i] = 0.0 if low else (max_current if high else value)
-    return bad
-
-
-def check_commands(action: object, max_current: float, out: NDArray[np.float64]) -> NDArray[np.bool_]:
-    """Validate a batch of actions of shape (n, 1) with n = out.size and write the commands
-    [A], clipped to [0, max_current], into ``out``; returns the mask of clipped actions.
-    NaN/inf, a non-numeric dtype or a wrong shape raise ValueError (``out`` is then unchanged)."""
-    n = out.size
-    if not (isinstance(action, np.ndarray) and action.dtype.kind == "f"):
-        try:
-            action = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError) as error:
-            raise ValueError(f"actions must be numeric, got {action!r}") from error
-    if action.shape != (n, 1):
-        raise ValueError(f"actions must have shape {(n, 1)}, got {action.shape}")
-    commands = np.empty(n)
-    clipped = np.empty(n, dtype=np.bool_)
-    if _clip_into(action, float(max_current), _count_limit(float(max_current)), commands, clipped):
-        rows = np.flatnonzero(~np.isfinite(action[:, 0]))
-        raise ValueError(f"actions must be finite (currents in A); sub-env(s) {rows[:10].tolist()} "
-                         f"got {action[rows[:10], 0].tolist()}")
-    out[:] = commands
-    return clipped
-
-
-def check_command(action: object, max_current: float) -> tuple[float, bool]:
-    """Single-car fast path of ``check_commands``: (command [A] clipped, whether it was clipped)."""
-    if isinstance(action, np.ndarray) and action.shape == (1,) and action.dtype.kind in "fiu":
-        value = float(action[0])
-    else:
-        try:
-            array = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError) as error:
-            raise ValueError(f"action must be numeric, got {action!r}") from error
-        if array.shape != (1,):
-            raise ValueError(f"action must have shape (1,), got {array.shape}")
-        value = float(array[0])
-    if not math.isfinite(value):
-        raise ValueError(f"action must be finite (a current in A), got {value!r}")
-    if value < 0.0:
-        return 0.0, True
-    if value > max_current:  # the action space's float32 high is not counted as clipped
-        return max_current, value > _count_limit(max_current)
-    return value, False
-
-
-def _count_limit(max_current: float) -> float:
-    """Commands above this count as clipped: max_current, or its float32 image if that is larger
-    (an action at the action space's float32 ``high`` is in range)."""
-    return max(max_current, float(np.float32(max_current)))

@@ -12,8 +12,9 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from .env import observation_space_for
-from .simulation import Simulation, TaskDescription, check_commands, make_task
+from .actions import actions_to_commands
+from .env import action_space_for, observation_space_for
+from .simulation import Simulation, TaskDescription, make_task
 from .step import reset_info, step_batch, vector_info
 
 __all__ = ["MRQuarterCarVectorEnv"]
@@ -99,7 +100,7 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.autoreset_mode = mode
         self.render_mode = None
-        self.single_action_space = spaces.Box(0.0, self.task.max_current, (1,), np.float32)
+        self.single_action_space = action_space_for(self.task)
         self.single_observation_space = observation_space_for(self.task)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
@@ -151,7 +152,7 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
         if not self._started:
             raise RuntimeError("call reset() before step()")
         sim = self._sim
-        clipped = check_commands(actions, self.task.max_current, sim.cars.command)
+        clipped = actions_to_commands(self.task, actions, sim.cars.signals, sim.cars.command)
         restart = self._autoreset       # NEXT_STEP: sub-envs that ended last step only reset
         restarting = bool(restart.any())
         active = ~restart if restarting else self._every

@@ -1,0 +1,134 @@
+"""Model predictive control of the MR damper over the preview window (CasADi, IPOPT)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .base import Controller, check_choice, check_gain
+
+__all__ = ["MPCController"]
+
+_PLANT = ("body_pos", "body_vel", "wheel_pos", "wheel_vel")
+
+
+class MPCController(Controller):
+    """Receding-horizon control with the env's own nonlinear model (needs the ``optimal`` extra).
+
+    Every control step, for each car: the current sequence over the next ``horizon`` seconds
+    that minimises the objective (``"body_acc_rms"``: mean z_s''^2, or ``"body_acc_wk_rms"``:
+    mean a_w^2 with the Wk filter states from the observation) on the env's exact discrete model
+    (``mr_suspension_env.optimal.casadi_model``: the RK4 steps, the polynomial damper), from the
+    observed state, over the road the preview shows; the first current is applied. The road
+    between the preview points is the cubic Hermite interpolant of the previewed heights and
+    velocities (exact at the points). Warm-started from the previous step's solution, shifted.
+
+    Reads ``body_pos``, ``body_vel``, ``wheel_pos``, ``wheel_vel``, ``road_height``,
+    ``road_velocity``, the preview entries ``road_preview_j`` and ``road_velocity_preview_j``
+    reaching at least ``horizon``, and ``wk_state`` for the Wk objective. Sees the road ahead.
+
+    ``solve_seconds`` / ``solves``: wall time spent in the solver and the number of solves, for
+    the cost per control step (``seconds_per_step``).
+    """
+
+    sees_road_ahead = True
+
+    def __init__(self, env: Any, *, horizon: float | None = None, objective: str = "body_acc_rms",
+                 solver_options: Mapping[str, Any] | None = None) -> None:
+        super().__init__(env)
+        from mr_suspension_env.optimal import DEFAULT_SOLVER_OPTIONS, WindowProblem, casadi_model
+        from mr_suspension_env.simulation import make_task
+
+        self.objective = check_choice("objective", objective, ("body_acc_rms", "body_acc_wk_rms"))
+        offsets = np.asarray(self.preview_offsets, dtype=np.float64)
+        if offsets.size == 0:
+            raise ValueError("MPCController needs the road ahead: make the env with observation="
+                             "(..., 'road_preview', 'road_velocity_preview') and preview_time")
+        horizon = float(offsets[-1]) if horizon is None else check_gain("horizon", horizon, positive=True)
+        periods = horizon / self.control_dt
+        if abs(periods - round(periods)) > 1e-9 * periods or horizon > offsets[-1] * (1 + 1e-12):
+            raise ValueError(f"horizon ({horizon!r} s) must be a whole number of control periods "
+                             f"({self.control_dt!r} s) within the env's preview ({offsets[-1]!r} s)")
+        self.horizon = horizon
+        self.n_periods = int(round(periods))
+        used = int(np.count_nonzero(offsets < horizon * (1 + 1e-12)))
+        self._offsets = np.concatenate([[0.0], offsets[:used]])
+        heights = [f"road_preview_{j + 1}" for j in range(used)]
+        velocities = [f"road_velocity_preview_{j + 1}" for j in range(used)]
+        wk = [f"wk_state_{q}" for q in range(8)] if self.objective == "body_acc_wk_rms" else []
+        self._heights, self._velocities, self._wk = ["road_height", *heights], ["road_velocity", *velocities], wk
+        self._columns = self._find_columns((*_PLANT, *self._heights, *self._velocities, *wk))
+        # the nominal task the controller knows: the env's plant, damper and periods
+        sim_dt = self.control_dt / _substeps(env)
+        task = make_task(params=self.params, damper=self.damper, sim_dt=sim_dt,
+                         control_dt=self.control_dt, duration=horizon)
+        self._n_sub = task.n_sub
+        self._sim_dt = sim_dt
+        self._model = casadi_model(task, wk=bool(wk))
+        options = {**DEFAULT_SOLVER_OPTIONS, "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4,
+                   **(solver_options or {})}
+        self._problem = WindowProblem(self._model, self.n_periods, self.objective, None, None, options)
+        self._guess: dict[int, NDArray[np.float64]] = {}
+        self.solve_seconds = 0.0
+        self.solves = 0
+
+    @property
+    def seconds_per_step(self) -> float:
+        """Mean solver wall time per car and control step [s] (nan before the first)."""
+        return self.solve_seconds / self.solves if self.solves else float("nan")
+
+    def _road(self, heights: NDArray[np.float64], velocities: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The horizon's road as the model takes it: per period, the heights then the velocities
+        at its 2 substeps + 1 half-steps (cubic Hermite between the preview points)."""
+        n, n_sub, h = self.n_periods, self._n_sub, 0.5 * self._sim_dt
+        t = (2 * n_sub * np.arange(n)[None, :] + np.arange(2 * n_sub + 1)[:, None]) * h
+        t = np.minimum(t, self._offsets[-1])
+        j = np.clip(np.searchsorted(self._offsets, t, side="right") - 1, 0, self._offsets.size - 2)
+        t0, t1 = self._offsets[j], self._offsets[j + 1]
+        step = t1 - t0
+        s = (t - t0) / step
+        z0, z1, v0, v1 = heights[j], heights[j + 1], velocities[j], velocities[j + 1]
+        h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
+        z = h00 * z0 + h10 * step * v0 + h01 * z1 + h11 * step * v1
+        dh00, dh10, dh01, dh11 = 6 * s**2 - 6 * s, 3 * s**2 - 4 * s + 1, -6 * s**2 + 6 * s, 3 * s**2 - 2 * s
+        v = (dh00 * z0 + dh01 * z1) / step + dh10 * v0 + dh11 * v1
+        return np.vstack([z, v])
+
+    def _currents(self, columns: dict[str, NDArray[np.float64]]) -> NDArray[np.float64]:
+        from mr_suspension_env.optimal import rollout
+
+        n = columns["body_pos"].size
+        assert self._fresh is not None
+        out = np.empty(n)
+        for row in range(n):
+            x0 = np.array([columns[name][row] for name in (*_PLANT, *self._wk)])
+            road = self._road(np.array([columns[c][row] for c in self._heights]),
+                              np.array([columns[c][row] for c in self._velocities]))
+            previous = None if self._fresh[row] else self._guess.get(row)
+            guess = (np.zeros(self.n_periods) if previous is None
+                     else np.append(previous[1:], previous[-1]))
+            states, _, _ = rollout(self._model, x0, guess, road)
+            started = time.perf_counter()
+            currents, *_ = self._problem.solve(x0, road, np.zeros(3), guess, states, 0.0)
+            self.solve_seconds += time.perf_counter() - started
+            self.solves += 1
+            currents = np.clip(currents, 0.0, self.max_current)
+            self._guess[row] = currents
+            out[row] = currents[0]
+        return out
+
+    def gains(self) -> dict[str, Any]:
+        return {"horizon": self.horizon, "objective": self.objective}
+
+
+def _substeps(env: Any) -> int:
+    """RK4 steps per control period of the env (from its task; 5 at the defaults)."""
+    base = getattr(env, "unwrapped", env)
+    task = getattr(base, "task", None)
+    if task is None:
+        raise TypeError("MPCController needs the env itself (its task's sim_dt), not a description")
+    return int(task.n_sub)
