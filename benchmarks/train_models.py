@@ -36,9 +36,9 @@ ALGORITHM_CLASSES: dict[str, type[BaseAlgorithm]] = {"sac": SAC, "td3": TD3, "pp
 def _monitored(config: TrainingConfig, num_envs: int) -> VecEnv:
     try:
         venv: VecEnv = SB3VecEnvAdapter(num_envs, **dict(config.env_kwargs))
-    except TypeError as error:
-        raise SystemExit(f"mr-train-agent: the env does not take these env options ({error}); check "
-                         f"--env-kwargs {dict(config.env_kwargs)}") from error
+    except (TypeError, ValueError) as error:
+        raise SystemExit(f"mr-train-agent: the env does not take these env options ({error}); fix "
+                         f"--env-kwargs or the env flags (env options: {dict(config.env_kwargs)})") from error
     if config.wk_shaping:
         venv = VecWkComfort(venv)
     if config.reward_scale is not None:

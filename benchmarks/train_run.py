@@ -242,6 +242,8 @@ def run(config: TrainingConfig | None, out: Path, options: RunOptions, *, resume
         "status": status, "timesteps": int(model.num_timesteps), "config": config.to_json(), "sessions": sessions,
         "wall_time_s": state.wall_time(),
         "steps_per_s": (int(model.num_timesteps) - start_step) / session_time if session_time > 0 else 0.0,
+        "road_seeds": {"training": [config.training_seed(k) for k in range(state.session + 1)],
+                       "evaluation": config.evaluation_seed()},
         "versions": _versions(), "shipped": shipped, "best": state.best, "warm_start": warm_record,
         "evaluations": state.evaluations, "throughput": throughput,
         "held_out_table": held_out_table, "held_out": held_out,

@@ -370,3 +370,101 @@ def test_shipped_agent_beats_passive_0A_on_a_held_out_road():
     assert agent.seeds.min() >= EVALUATION_SEED_BASE
     assert agent.metrics["body_acc_wk_rms"].mean() < passive.metrics["body_acc_wk_rms"].mean()
     assert sum(p.stat().st_size for p in DEFAULT_AGENT_DIR.iterdir()) < 5_000_000
+
+
+# ------------------------------------------------------------------ config, env options, seeds
+
+def test_the_run_draws_its_road_seeds_from_the_seed_plan(tiny_agent: Path):
+    from mr_suspension_env.seeds import TRAINING_EVALUATION_SEEDS, TRAINING_SEEDS, training_seed
+
+    record = json.loads((tiny_agent / "training.json").read_text())
+    assert record["road_seeds"]["training"] == [training_seed(3, 0, 2)]
+    assert record["road_seeds"]["training"][0] in TRAINING_SEEDS
+    assert record["road_seeds"]["evaluation"] in TRAINING_EVALUATION_SEEDS
+
+
+def test_config_round_trips_and_rejects_unknown_keys():
+    from benchmarks.train_config import ConfigError, TrainingConfig
+
+    args = train_agent.build_parser().parse_args([*TINY, "--algo", "td3", "--gamma", "0.995"])
+    config = train_agent.config_from_args(args)
+    assert config.hyperparameters["gamma"] == 0.995 and config.hyperparameters["net_arch"] == (8,)
+    assert TrainingConfig.from_json(json.loads(config.dumps())) == config
+    with pytest.raises(ConfigError, match="unknown training config key"):
+        TrainingConfig.from_json({**config.to_json(), "learning_rat": 1.0})
+    with pytest.raises(ConfigError, match=r"\['n_epochs'\] do not apply to sac"):
+        TrainingConfig(hyperparameters={"n_epochs": 3})
+    with pytest.raises(ConfigError, match="set by the trainer"):
+        TrainingConfig(env_kwargs={"road": "iso-C"})
+
+
+def test_env_options_reach_the_env_without_code_changes(tmp_path: Path):
+    parse = train_agent.build_parser().parse_args
+    config = train_agent.config_from_args(parse(
+        ["--env-kwargs", '{"observation": ["deflection", "body_vel", "tire_deflection"], "max_episode_steps": 30}',
+         "--reward-weights", "comfort=2,road_holding=0", "--duration", "0.2"]))
+    assert dict(config.env_kwargs) == {"observation": ("deflection", "body_vel", "tire_deflection"),
+                                       "max_episode_steps": 30, "duration": 0.2,
+                                       "reward_weights": {"comfort": 2.0, "road_holding": 0.0}}
+    assert "reward_weights" not in train_agent.config_from_args(parse(["--reward-weights", "env"])).env_kwargs
+    with pytest.raises(SystemExit, match="--duration and --env-kwargs both set 'duration'"):
+        train_agent.main(["--env-kwargs", '{"duration": 1}', "--duration", "2", "--out", str(tmp_path)])
+    with pytest.raises(SystemExit, match="does not take these env options.*--env-kwargs"):
+        train_agent.main([*TINY, "--env-kwargs", '{"telepathy": 1}', "--out", str(tmp_path)])
+    with pytest.raises(SystemExit, match="unknown observation signal"):
+        train_agent.main([*TINY, "--observation", "deflection,mind_reading", "--out", str(tmp_path)])
+    out = tmp_path / "obs"
+    observed = ["deflection", "body_vel", "tire_deflection"]
+    assert train_agent.main([*TINY, "--eval-freq", "0", "--observation", ",".join(observed), "--out", str(out)]) == 0
+    meta = json.loads((out / "observation_names.json").read_text())
+    assert meta["observation_names"] == observed and meta["env_kwargs"]["observation"] == observed
+    assert meta["action"]["env_low"] == [0.0] and meta["action"]["env_high"] == [3.0]
+    action, _ = SB3AgentPolicy(MRQuarterCarEnv(observation=observed), path=out).predict(np.zeros(3, np.float32))
+    assert action.shape == (1,) and 0.0 <= action[0] <= 3.0
+
+
+def _policy_weights(folder: Path) -> dict[str, np.ndarray]:
+    policy = SB3AgentPolicy(MRQuarterCarEnv(), path=folder)
+    return {k: v.detach().numpy().copy() for k, v in policy.model.policy.state_dict().items()}
+
+
+@pytest.mark.parametrize("algo", ["sac", "ppo"])
+def test_rerunning_with_the_same_seed_reproduces_the_weights(tmp_path: Path, algo: str):
+    args = [*TINY, "--eval-freq", "0", "--keep", "last", "--algo", algo]
+    if algo == "ppo":
+        for option in ("--learning-starts", "--buffer-size"):
+            k = args.index(option)
+            del args[k:k + 2]
+        args += ["--n-steps", "32"]
+    runs = {}
+    for name, seed in (("a", "3"), ("b", "3"), ("c", "4")):
+        assert train_agent.main([*args, "--seed", seed, "--out", str(tmp_path / name)]) == 0
+        runs[name] = _policy_weights(tmp_path / name)
+    assert runs["a"].keys() == runs["b"].keys()
+    assert all(np.array_equal(runs["a"][k], runs["b"][k]) for k in runs["a"])
+    assert not all(np.array_equal(runs["a"][k], runs["c"][k]) for k in runs["a"])
+
+
+def test_smoke_run_saves_reloads_and_evaluates_an_agent(tmp_path: Path):
+    """A few thousand steps of SAC from scratch; the agent folder is reloaded and scored on the suite."""
+    args = ["--total-steps", "2000", "--num-envs", "4", "--eval-envs", "2", "--eval-freq", "1000",
+            "--checkpoint-freq", "1000", "--learning-starts", "400", "--net", "16,16", "--batch-size", "64",
+            "--buffer-size", "5000", "--duration", "1.0", "--no-progress-bar", "--verbose", "0",
+            "--held-out-seeds", "1", "--seed", "5", "--max-minutes", "0", "--throughput-steps", "0"]
+    assert train_agent.main([*args, "--out", str(tmp_path)]) == 0
+    record = json.loads((tmp_path / "training.json").read_text())
+    assert record["status"] == "finished" and record["timesteps"] >= 2000 and record["warm_start"] is None
+    assert set(record["held_out"]) == {"passive-0A", "SB3 agent"}
+    assert all(math.isfinite(v) for v in record["held_out"]["SB3 agent"]["a_w"])
+    result = evaluate_policy_on_suite(lambda env: SB3AgentPolicy(env, path=tmp_path), name="agent",
+                                      cases=[ROAD_CASES["iso-C-72"]], n_seeds=2, env_kwargs={"duration": 1.0})
+    assert np.all(np.isfinite(result.metrics["body_acc_wk_rms"]))
+    assert result.seeds.min() >= EVALUATION_SEED_BASE
+
+
+def test_throughput_is_measured_beside_pendulum(tmp_path: Path):
+    from benchmarks.train_models import sb3_throughput
+
+    config = train_agent.config_from_args(train_agent.build_parser().parse_args(TINY))
+    throughput = sb3_throughput(config, 64)
+    assert throughput["steps"] == 64 and throughput["mr_quarter_car"] > 0 and throughput["pendulum_v1"] > 0
