@@ -41,13 +41,14 @@ from typing import Any
 
 import numpy as np
 
-from mr_suspension_env.evaluation import (QUICK_SUITE, RECORD_KEYS, ROAD_SUITE, EvaluationResult,
-                                          evaluate_policy_on_suite, summarise)
+from mr_suspension_env.evaluation import (QUICK_SUITE, RECORD_KEYS, ROAD_SUITE, EvaluationResult, summarise)
 from mr_suspension_env.metrics import EPISODE_METRIC_UNITS
 
 from .gap_report import gap_plot, gap_rows, gap_table
 from .limit import add_limit_arguments, benchmark_limit
-from .reporting import (add_output_arguments, markdown_table, output_folder, provenance, write_atomic,
+from .execution import EXECUTION_DESTS, add_execution_arguments, execution_options
+from .policy_units import run_policies
+from .reporting import (RUNS, add_output_arguments, markdown_table, output_folder, provenance, write_atomic,
                         write_csv, write_json)
 
 #: Observation of the benchmark env: what every shipped policy needs (controllers look their
@@ -78,35 +79,22 @@ def _have_sb3() -> bool:
     return find_spec("stable_baselines3") is not None
 
 
-def _progress(items: Sequence[str], enabled: bool):
-    try:
-        from tqdm import tqdm
-    except ImportError:  # pragma: no cover - tqdm is a core dependency
-        return items
-    return tqdm(items, desc="policies", unit="policy", disable=not enabled)
-
-
 def run(policies: Sequence[str], roads: Sequence[str], n_seeds: int, duration: float,
-        progress: bool = True, agent: Path | None = DEFAULT_AGENT) -> dict[str, EvaluationResult]:
-    """Evaluate ``policies`` on ``roads`` (names of ROAD_SUITE); results by policy."""
+        progress: bool = True, agent: Path | None = DEFAULT_AGENT, *, unit_roads: int | None = None,
+        units_folder: Path | None = None, **execution: Any) -> dict[str, EvaluationResult]:
+    """Evaluate ``policies`` on ``roads`` (names of ROAD_SUITE); results by policy. The policy x
+    road-block units run through ``benchmarks.execution.run_units`` (``execution``: its backend
+    keywords; ``units_folder``: where finished units are stored and resumed from)."""
     factories = policy_factories(agent)
     unknown = sorted(set(policies) - set(factories))
     if unknown:
         raise SystemExit(f"unknown policy {unknown}; choose from {sorted(factories)}")
-    suite = {case.name: (i, case) for i, case in enumerate(ROAD_SUITE)}
+    suite = [case.name for case in ROAD_SUITE]
     unknown = sorted(set(roads) - set(suite))
     if unknown:
-        raise SystemExit(f"unknown road {unknown}; choose from {list(suite)}")
-    cases = [suite[name][1] for name in roads]
-    indices = [suite[name][0] for name in roads]
-    env_kwargs = {"duration": duration, "observation": BENCHMARK_OBSERVATION}
-    record = ("body_acc", "deflection", "tire_force", "current", "road_height")
-    results = {}
-    for name in _progress(list(policies), progress):
-        results[name] = evaluate_policy_on_suite(factories[name], name=name, cases=cases, n_seeds=n_seeds,
-                                                 env_kwargs=env_kwargs, case_indices=indices,
-                                                 record=record)
-    return results
+        raise SystemExit(f"unknown road {unknown}; choose from {suite}")
+    return run_policies(policies, roads, n_seeds, duration, BENCHMARK_OBSERVATION, agent, unit_roads=unit_roads,
+                        units_folder=units_folder, progress=progress, **execution)
 
 
 def _rows(results: dict[str, EvaluationResult]):
@@ -278,8 +266,18 @@ def cli(argv: Sequence[str] | None = None) -> dict[str, EvaluationResult]:
     parser.add_argument("--agent", type=Path, default=DEFAULT_AGENT, help="folder of the SB3 agent")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_limit_arguments(parser)
+    add_execution_arguments(parser, workers=False)  # --workers is the limit's: CPUs of a local run
+    parser.add_argument("--unit-roads", type=int, default=None, metavar="N",
+                        help="road cases per unit of work (default: all of a policy's in one unit, "
+                             "fastest per core; 1: one unit per policy x road, most parallel)")
     args = parser.parse_args(argv)
-    out = output_folder(parser, args, "compare", ignore=("no_progress", "limit", "limit_cache", "workers"))
+    out = output_folder(parser, args, "compare", ignore=("no_progress", "limit", "limit_cache", "workers",
+                                                         *EXECUTION_DESTS, "unit_roads"))
+    execution = execution_options(parser, args)
+    if args.unit_roads is not None and args.unit_roads < 1:
+        parser.error(f"--unit-roads must be >= 1, got {args.unit_roads}")
+    # finished units, for a resumed run (runs/, never the committed reference folder)
+    units_folder = (RUNS / "compare" if args.update_reference else out) / "units"
     roads = args.roads or [case.name for case in (QUICK_SUITE if args.quick else ROAD_SUITE)]
     all_policies = list(policy_factories(args.agent))
     if args.update_reference and "sac-agent" not in all_policies:
@@ -289,7 +287,8 @@ def cli(argv: Sequence[str] | None = None) -> dict[str, EvaluationResult]:
                                  else all_policies)
     n_seeds = args.seeds or (2 if args.quick else 5)
     start = time.perf_counter()
-    results = run(policies, roads, n_seeds, args.duration, progress=not args.no_progress, agent=args.agent)
+    results = run(policies, roads, n_seeds, args.duration, progress=not args.no_progress, agent=args.agent,
+                  unit_roads=args.unit_roads, units_folder=units_folder, **execution)
     # the reference holds the limit rows unless --limit off; elsewhere auto adds them from a warm cache
     limit_mode = "on" if args.update_reference and args.limit == "auto" else args.limit
     suite = {case.name: (i, case) for i, case in enumerate(ROAD_SUITE)}

@@ -1,0 +1,163 @@
+"""The execution layer: serial and Ray backends give the same result files; a killed Ray worker's
+unit is retried; an interrupted run resumes from its stored units without recomputing any."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from benchmarks import compare_policies
+from benchmarks.execution import UnitStore, run_units, unit_key
+
+COMPARED = ("results.csv", "results.json", "table.md")
+QUICK = ["--quick", "--no-progress", "--limit", "off"]
+
+
+def _square(x: int) -> dict[str, np.ndarray]:
+    return {"value": np.array(x * x), "pid": np.array(os.getpid())}
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    return {name: (folder / name).read_bytes() for name in COMPARED}
+
+
+@pytest.fixture(scope="module")
+def serial_quick(tmp_path_factory: pytest.TempPathFactory) -> dict[str, bytes]:
+    out = tmp_path_factory.mktemp("serial")
+    compare_policies.cli([*QUICK, "--out", str(out)])
+    return _files(out)
+
+
+def test_serial_results_in_input_order_and_stored(tmp_path: Path) -> None:
+    store = UnitStore(tmp_path)
+    keys = [unit_key(f"u{i}", {"i": i}) for i in range(5)]
+    first = run_units(_square, range(5), store=store, keys=keys, first=[3, 4])
+    assert [int(r["value"]) for r in first] == [0, 1, 4, 9, 16]
+    assert sorted(p.stem for p in tmp_path.glob("*.npz")) == sorted(keys)
+    again = run_units(_square, range(5), store=store, keys=keys)  # all loaded, none run
+    assert all(np.array_equal(a["value"], b["value"]) for a, b in zip(first, again))
+    assert again[0]["value"].dtype == first[0]["value"].dtype
+    assert store.prune(keys[:2]) == 3 and len(list(tmp_path.glob("*.npz"))) == 2
+
+
+def test_bad_arguments_are_refused_with_the_fix(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(ValueError, match="choose from"):
+        run_units(_square, [1], backend="threads")
+    with pytest.raises(ValueError, match="--backend ray"):
+        run_units(_square, [1], ray_address="127.0.0.1:6379")
+    with pytest.raises(ValueError, match="one per unit"):
+        run_units(_square, [1, 2], store=UnitStore("unused"), keys=["a"])
+    with pytest.raises(SystemExit):
+        compare_policies.cli([*QUICK, "--ray-address", "auto"])
+    assert "--ray-address needs --backend ray" in capsys.readouterr().err
+
+
+def test_processes_backend_matches_serial() -> None:
+    serial = run_units(_square, range(4))
+    processes = run_units(_square, range(4), backend="processes", num_cpus=2)
+    assert [int(r["value"]) for r in processes] == [int(r["value"]) for r in serial]
+
+
+def test_unit_split_does_not_change_the_files(serial_quick: dict[str, bytes], tmp_path: Path) -> None:
+    compare_policies.cli([*QUICK, "--out", str(tmp_path), "--unit-roads", "1"])
+    assert _files(tmp_path) == serial_quick
+
+
+def _unit_files(folder: Path) -> dict[str, int]:
+    return {path.name: path.stat().st_mtime_ns for path in (folder / "units").glob("*.npz")}
+
+
+def test_interrupted_run_resumes_without_recomputing(serial_quick: dict[str, bytes], tmp_path: Path) -> None:
+    """Kill a serial run after its first stored units; the rerun loads them and computes the rest."""
+    command = [sys.executable, "-m", "benchmarks.compare_policies", *QUICK, "--out", str(tmp_path),
+               "--unit-roads", "1"]
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while len(_unit_files(tmp_path)) < 3 and process.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.005)
+    process.kill()
+    process.wait()
+    before = _unit_files(tmp_path)
+    assert 3 <= len(before) < 8, f"the run was not stopped half-way ({len(before)} of 8 units stored)"
+    result = subprocess.run(command, capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    after = _unit_files(tmp_path)
+    assert len(after) == 8
+    assert {name: after[name] for name in before} == before  # stored units were not rewritten
+    assert f"{len(before)} of 8 units resumed from" in result.stdout
+    assert _files(tmp_path) == serial_quick
+
+
+ray = pytest.importorskip("ray", reason="the Ray tests need the ray extra: pip install -e '.[ray]'")
+# Ray workers cannot import this test module: ship its functions by value
+ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
+
+
+def test_ray_local_writes_the_serial_files(serial_quick: dict[str, bytes], tmp_path: Path) -> None:
+    compare_policies.cli([*QUICK, "--out", str(tmp_path), "--backend", "ray", "--workers", "2"])
+    assert _files(tmp_path) == serial_quick
+    assert not ray.is_initialized()  # the Ray the command started is shut down
+
+
+def test_ray_two_node_cluster_writes_the_serial_files(serial_quick: dict[str, bytes], tmp_path: Path) -> None:
+    from ray.cluster_utils import Cluster
+
+    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1})
+    try:
+        cluster.add_node(num_cpus=1)
+        ray.init(address=cluster.address, logging_level="warning")
+        compare_policies.cli([*QUICK, "--out", str(tmp_path), "--backend", "ray", "--ray-address",
+                              cluster.address, "--unit-roads", "1"])
+        assert _files(tmp_path) == serial_quick
+        nodes = {int(r["node"]) for r in run_units(_node_of, range(6), backend="ray")}
+        assert len(nodes) == 2, "the units did not run on both nodes"
+    finally:
+        ray.shutdown()
+        cluster.shutdown()
+
+
+def _node_of(_: int) -> dict[str, np.ndarray]:
+    time.sleep(0.5)  # long enough that both nodes take units
+    node = ray.get_runtime_context().get_node_id()
+    return {"node": np.array(int(node[:12], 16))}
+
+
+def _kill_first_running_unit(stop: threading.Event, killed: list[int]) -> None:
+    """SIGKILL the first Ray worker seen running a benchmark unit (its process title)."""
+    while not stop.is_set() and not killed:
+        for entry in Path("/proc").iterdir():
+            if not entry.name.isdigit():
+                continue
+            try:
+                title = (entry / "cmdline").read_bytes()
+            except OSError:
+                continue
+            if title.startswith(b"ray::evaluate_unit"):
+                os.kill(int(entry.name), signal.SIGKILL)
+                killed.append(int(entry.name))
+                return
+        time.sleep(0.002)
+
+
+@pytest.mark.skipif(not Path("/proc/self/cmdline").exists(), reason="finds the worker through /proc")
+def test_killed_ray_worker_is_retried_and_the_files_are_the_same(serial_quick: dict[str, bytes],
+                                                                 tmp_path: Path) -> None:
+    stop, killed = threading.Event(), []
+    killer = threading.Thread(target=_kill_first_running_unit, args=(stop, killed), daemon=True)
+    killer.start()
+    try:
+        compare_policies.cli([*QUICK, "--out", str(tmp_path), "--backend", "ray", "--workers", "2",
+                              "--unit-roads", "1"])
+    finally:
+        stop.set()
+        killer.join()
+    assert killed, "no worker was killed during the run"
+    assert _files(tmp_path) == serial_quick
