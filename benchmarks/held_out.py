@@ -13,12 +13,11 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from benchmarks.reporting import markdown_table
 from controllers import registry
 from controllers.sb3_agent import AGENT_FILES, SB3AgentPolicy
 from mr_suspension_env.evaluation import ROAD_CASES, evaluate_policy_on_suite
 from mr_suspension_env.simulation import DEFAULT_OBSERVATION
-
-from .reporting import markdown_table
 
 __all__ = ["HELD_OUT_CASES", "evaluate_agent", "held_out_comparison", "agent_env_kwargs"]
 

@@ -23,9 +23,9 @@ from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.type_aliases import GymEnv
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecMonitor, VecNormalize
 
-from .sb3_vec_env import SB3VecEnvAdapter
-from .train_config import TrainingConfig
-from .vec_wrappers import VecRewardScale, VecWkComfort
+from benchmarks.sb3_vec_env import SB3VecEnvAdapter
+from benchmarks.train_config import TrainingConfig
+from benchmarks.vec_wrappers import VecRewardScale, VecWkComfort
 
 __all__ = ["ALGORITHM_CLASSES", "make_train_env", "make_eval_env", "new_model", "make_deterministic",
            "sb3_throughput", "pendulum_env"]

@@ -23,13 +23,12 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecNormalize
 
+from benchmarks.train_callbacks import (CheckpointEveryCallback, HeldOutEvalCallback, RunState, WallClockCallback,
+                                        atomic_save, list_checkpoints, save_checkpoint)
+from benchmarks.train_config import TrainingConfig
+from benchmarks.train_models import ALGORITHM_CLASSES, make_deterministic, make_eval_env, make_train_env, new_model
 from controllers.agent_action import UnitActionMapping
 from controllers.sb3_agent import AGENT_FILES
-
-from .train_callbacks import (CheckpointEveryCallback, HeldOutEvalCallback, RunState, WallClockCallback,
-                              atomic_save, list_checkpoints, save_checkpoint)
-from .train_config import TrainingConfig
-from .train_models import ALGORITHM_CLASSES, make_deterministic, make_eval_env, make_train_env, new_model
 
 __all__ = ["RunOptions", "run", "write_agent"]
 
@@ -139,8 +138,8 @@ def run(config: TrainingConfig | None, out: Path, options: RunOptions, *, resume
     """Train ``config`` into ``out`` (or, with ``resume``, continue the run saved there, with
     ``total_steps`` if given; without a checkpoint, start ``fallback()``). Returns the exit
     status: 0 done (finished or stopped at the time limit), 130 interrupted."""
-    from .held_out import held_out_comparison
-    from .train_models import sb3_throughput
+    from benchmarks.held_out import held_out_comparison
+    from benchmarks.train_models import sb3_throughput
 
     out.mkdir(parents=True, exist_ok=True)
     make_deterministic(options.threads)
@@ -165,7 +164,7 @@ def run(config: TrainingConfig | None, out: Path, options: RunOptions, *, resume
                           tensorboard=None if options.tensorboard is None else str(options.tensorboard))
         start_step = 0
         if config.warm_start is not None:
-            from .warm_start import warm_start
+            from benchmarks.warm_start import warm_start
 
             warm_record = warm_start(model, env, config)
             print(f"mr-train-agent: warm start {warm_record}", file=sys.stderr)

@@ -11,7 +11,7 @@
   not observe (not Markov): it is a stop-gap until the env's own Wk comfort term and its
   ``wk_state`` observation are used, and can be dropped then (nothing else depends on it).
 
-The ``reward_<term>`` infos stay the env's; VecWkComfort adds ``reward_comfort_wk``. Steps that
+The ``reward_<term>`` infos stay the env's; VecWkComfort adds ``reward_wk_shaping``. Steps that
 end an episode by termination keep the env's reward (its termination penalty).
 """
 
@@ -92,7 +92,7 @@ class VecWkComfort(VecEnvWrapper):
         rewards = np.where(terminated, rewards, rewards - env_comfort + comfort_wk).astype(np.float32)
         self._wk.reset(np.asarray(dones, dtype=np.bool_))
         for info, value in zip(infos, comfort_wk.tolist()):
-            info["reward_comfort_wk"] = value
+            info["reward_wk_shaping"] = value
         return obs, rewards, dones, infos
 
 

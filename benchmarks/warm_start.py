@@ -25,11 +25,10 @@ import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
+from benchmarks.sb3_vec_env import SB3VecEnvAdapter
+from benchmarks.train_config import TrainingConfig, WarmStartConfig
 from controllers import registry
 from controllers.agent_action import UnitActionMapping
-
-from .sb3_vec_env import SB3VecEnvAdapter
-from .train_config import TrainingConfig, WarmStartConfig
 
 __all__ = ["warm_start"]
 

@@ -23,6 +23,7 @@ from benchmarks.sb3_vec_env import (SB3VecEnvAdapter, action_to_current, current
                                     training_roads)
 from benchmarks.vec_wrappers import VecRewardScale, VecWkComfort  # noqa: E402
 from controllers.sb3_agent import DEFAULT_AGENT_DIR, SB3AgentPolicy  # noqa: E402
+from mr_suspension_env.dynamics import COST_NAMES  # noqa: E402
 from mr_suspension_env.env import MRQuarterCarEnv  # noqa: E402
 from mr_suspension_env.evaluation import EVALUATION_SEED_BASE, ROAD_CASES, evaluate_policy_on_suite  # noqa: E402
 from mr_suspension_env.seeds import RUN_SEEDS  # noqa: E402
@@ -113,7 +114,7 @@ def test_infos_are_python_scalars_per_env():
         for key in ("body_acc", "deflection", "tire_force", "current", "road_height", "time",
                     "reward_comfort", "reward_road_holding", "reward_working_space", "reward_effort"):
             assert type(info[key]) is float, key
-        assert sum(info[f"reward_{t}"] for t in ("comfort", "road_holding", "working_space", "effort")) \
+        assert sum(info[f"reward_{t}"] for t in COST_NAMES) \
             == pytest.approx(rewards[list(infos).index(info)], rel=1e-5)
 
 
@@ -174,7 +175,7 @@ def test_reward_scale_road():
     env.seed(1)
     env.reset()
     _, rewards, _, infos = env.step(np.zeros((2, 1), np.float32))
-    raw = sum(infos[1][f"reward_{t}"] for t in ("comfort", "road_holding", "working_space", "effort"))
+    raw = sum(infos[1][f"reward_{t}"] for t in COST_NAMES)
     assert rewards[1] == pytest.approx(0.5 * raw, rel=1e-5)
 
 
@@ -193,9 +194,9 @@ def test_wk_comfort_replaces_the_env_comfort_term_and_restarts_each_episode():
         acc = np.array([s[3][i]["body_acc"] for s in steps])
         expected_wk = np.concatenate([-2.0 * signal.sosfilt(sos, acc[:20]) ** 2,
                                       -2.0 * signal.sosfilt(sos, acc[20:]) ** 2])
-        got_wk = np.array([s[3][i]["reward_comfort_wk"] for s in steps])
+        got_wk = np.array([s[3][i]["reward_wk_shaping"] for s in steps])
         assert np.allclose(got_wk, expected_wk, rtol=1e-9, atol=1e-12)
-        others = np.array([sum(s[3][i][f"reward_{t}"] for t in ("road_holding", "working_space", "effort"))
+        others = np.array([sum(s[3][i][f"reward_{t}"] for t in COST_NAMES if t != "comfort")
                            for s in steps])
         assert np.allclose([s[1][i] for s in steps], others + expected_wk, rtol=1e-5, atol=1e-6)
     with pytest.raises(TypeError, match="comfort"):
