@@ -29,10 +29,11 @@ _EPISODE_OPTIONS = ("reward_weights", "duration", "max_episode_steps")
 
 def agent_env_kwargs(agent_dir: Path) -> dict[str, Any]:
     """The env options to evaluate the agent in ``agent_dir`` with: its training env options but
-    the reward and episode ones, observing the signals it was trained on."""
+    the reward and episode ones (so it observes the signals it was trained on, in its action)."""
     meta = json.loads((Path(agent_dir) / AGENT_FILES["observation_names"]).read_text(encoding="utf-8"))
     kwargs = {k: v for k, v in dict(meta.get("env_kwargs", {})).items() if k not in _EPISODE_OPTIONS}
-    kwargs["observation"] = tuple(meta["observation_names"])
+    # the training option (it may name signal groups such as "wk_state"), else the expanded names
+    kwargs["observation"] = tuple(kwargs.get("observation", meta["observation_names"]))
     return kwargs
 
 
