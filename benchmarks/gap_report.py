@@ -130,14 +130,14 @@ def gap_plot(results: Mapping[str, EvaluationResult], reference: str, out: Path)
     fig, axes = plt.subplots(2, 1, figsize=(11, 8), sharex=True)
     for ax, (metric, (limit, label)) in zip(axes, GAP_METRICS.items()):
         for name in names:
-            ax.plot(cases, np.nanmean(shares(results, reference, name, metric), axis=1), marker="o",
-                    lw=1, label=name)
+            mean = np.nanmean(shares(results, reference, name, metric), axis=1)
+            ax.plot(cases, np.maximum(mean, -1.0), marker="o", lw=1, label=name)
         ax.axhline(0.0, color="k", lw=0.8)
         ax.axhline(1.0, color="k", lw=0.8, ls="--")
-        ax.set_ylim(-1.0, 1.1)
+        ax.set_ylim(-1.05, 1.1)
         ax.set_ylabel(f"share of the gap on {label}")
         ax.set_title(f"(J_{reference} - J) / (J_{reference} - J_{limit}), {label}; mean over seeds "
-                     "(clipped below -1)", fontsize=9)
+                     "(below -1 drawn at -1)", fontsize=9)
     axes[-1].tick_params(axis="x", rotation=60)
     if names:
         axes[0].legend(ncol=4, fontsize=7)

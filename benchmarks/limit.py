@@ -10,6 +10,11 @@ drives the same road). The sequences are then played open loop (``OpenLoopPolicy
 the same native vector env as the policies, so the limit is scored exactly as they are; the
 replay must reproduce the optimiser's objective to 1e-6 relative.
 
+Horizon: each episode is one NLP over its whole length (``window`` None): at the benchmark's
+10 s that is one solve of 12-30 s on one core, and windows would only add the overlap's work
+and a heuristic's loss. ``LimitUnit.window``/``overlap`` solve longer episodes in windows.
+The bound is unconstrained (no DLC or stroke limit): the pure comfort limit of the damper.
+
 Solutions are cached on disk (default ``runs/limit-cache/``, untracked), one file per content
 key: the road and its samples, the seed, the plant, the damper, the objective, the duration,
 the time steps, the horizon handling, the warm start, the solver settings, the optimiser's
