@@ -86,7 +86,8 @@ def _parse_json_object(text: str) -> dict[str, Any]:
     try:
         value = json.loads(text)
     except json.JSONDecodeError as error:
-        raise argparse.ArgumentTypeError(f"expected a JSON object, e.g. '{{\"action\": \"force\"}}': {error}") from error
+        raise argparse.ArgumentTypeError(
+            f"expected a JSON object, e.g. '{{\"action\": \"force\"}}': {error}") from error
     if not isinstance(value, dict):
         raise argparse.ArgumentTypeError(f"expected a JSON object, got {text!r}")
     return value
@@ -218,7 +219,8 @@ def config_from_args(args: argparse.Namespace) -> TrainingConfig:
 
         registry.get(warm.controller)  # an unknown name raises with the known ones
     return TrainingConfig(
-        algo=args.algo, seed=args.seed, total_steps=DEFAULT_TOTAL_STEPS if args.total_steps is None else args.total_steps,
+        algo=args.algo, seed=args.seed,
+        total_steps=DEFAULT_TOTAL_STEPS if args.total_steps is None else args.total_steps,
         num_envs=args.num_envs, eval_envs=args.eval_envs or args.num_envs, eval_freq=args.eval_freq,
         checkpoint_freq=args.checkpoint_freq, env_kwargs=env_kwargs,
         reward_scale=None if args.reward_scale == "none" else args.reward_scale, wk_shaping=args.wk_shaping,

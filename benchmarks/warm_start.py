@@ -68,7 +68,8 @@ def _demonstrations(model: BaseAlgorithm, env: VecNormalize, config: TrainingCon
         rewards.append(env.get_original_reward())
         dones_seen.append(dones)
         if config.off_policy:
-            model._store_transition(model.replay_buffer, action, new_obs, reward, dones, infos)  # type: ignore[attr-defined]
+            model._store_transition(  # type: ignore[attr-defined]
+                model.replay_buffer, action, new_obs, reward, dones, infos)
         raw = env.get_original_obs()
         starts = dones
     x = env.normalize_obs(np.concatenate(raws)).astype(np.float32)

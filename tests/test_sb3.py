@@ -245,7 +245,8 @@ def test_train_main_writes_the_agent_and_the_report(tiny_agent: Path):
     assert record["status"] == "finished" and record["timesteps"] >= 200
     assert record["config"]["seed"] == 3 and record["versions"]["stable-baselines3"]
     assert record["warm_start"] is None and record["config"]["warm_start"] is None
-    assert meta["training"] == "from scratch" and "Training run: SAC from scratch" in (tiny_agent / "TRAINING.md").read_text()
+    assert meta["training"] == "from scratch"
+    assert "Training run: SAC from scratch" in (tiny_agent / "TRAINING.md").read_text()
     assert record["sessions"][0]["command"].startswith("mr-train-agent --total-steps 200")
     assert record["wall_time_s"] > 0
     assert "mr-train-agent --total-steps 200" in (tiny_agent / "TRAINING.md").read_text()
@@ -431,7 +432,7 @@ def _policy_weights(folder: Path) -> dict[str, np.ndarray]:
 
 @pytest.mark.parametrize("algo", ["sac", "ppo"])
 def test_rerunning_with_the_same_seed_reproduces_the_weights(tmp_path: Path, algo: str):
-    args = [*TINY, "--eval-freq", "0", "--keep", "last", "--algo", algo]
+    args = [*TINY, "--keep", "last", "--algo", algo]  # held-out evaluations included
     if algo == "ppo":
         for option in ("--learning-starts", "--buffer-size"):
             k = args.index(option)
