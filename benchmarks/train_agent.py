@@ -177,7 +177,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--held-out-seeds", type=int, default=5,
                    help="seeds per ISO-C case in the final check against passive 0 A (0: skip)")
     p.add_argument("--throughput-steps", type=int, default=20_000,
-                   help="env steps of the throughput check beside SB3 on Pendulum-v1 (0: skip)")
+                   help="env steps of the throughput check beside SB3 on Pendulum-v1, once per run (0: skip)")
     p.add_argument("--evaluate", type=Path, default=None, metavar="AGENT_DIR",
                    help="only compare the agent in AGENT_DIR with passive 0 A and the classical controllers")
     return p

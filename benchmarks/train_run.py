@@ -229,7 +229,7 @@ def run(config: TrainingConfig | None, out: Path, options: RunOptions, *, resume
         if options.held_out_seeds > 0:
             held_out_table, held_out = held_out_comparison(out, n_seeds=options.held_out_seeds, classical=False)
             print(held_out_table)
-        if options.throughput_steps > 0:
+        if options.throughput_steps > 0 and throughput is None:  # once per run, not per resumed session
             throughput = sb3_throughput(config, options.throughput_steps)
             print(f"mr-train-agent: env steps/s seen by SB3: quarter car {throughput['mr_quarter_car']:.0f}, "
                   f"Pendulum-v1 {throughput['pendulum_v1']:.0f}", file=sys.stderr)
