@@ -23,7 +23,7 @@ __all__ = ["TrainingConfig", "WarmStartConfig", "Algorithm", "ALGORITHMS", "OFF_
            "ConfigError"]
 
 Algorithm = Literal["sac", "td3", "ppo"]
-ALGORITHMS: tuple[str, ...] = ("sac", "td3", "ppo")
+ALGORITHMS: tuple[str, ...] = ("sac", "ppo", "td3")
 OFF_POLICY: tuple[str, ...] = ("sac", "td3")
 #: Default number of env steps of a run (SAC, 16 envs: about 20 min on 2 cores).
 DEFAULT_TOTAL_STEPS = 2_000_000
