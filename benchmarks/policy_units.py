@@ -24,7 +24,7 @@ from mr_suspension_env.evaluation import RECORD_KEYS, ROAD_SUITE, EvaluationResu
 
 from benchmarks.execution import UnitStore, run_units, unit_key
 
-__all__ = ["PolicyUnit", "PLOT_ROADS", "policy_units", "evaluate_unit", "run_policies"]
+__all__ = ["PolicyUnit", "PLOT_ROADS", "policy_units", "evaluate_unit", "run_policies", "env_kwargs_for"]
 
 #: Road cases whose per-step signals the benchmark's plots draw: only these are recorded.
 PLOT_ROADS = ("bump-50mm", "iso-C-72")
@@ -79,7 +79,8 @@ def evaluate_unit(unit: PolicyUnit) -> dict[str, np.ndarray]:
     recorded = [c for c, name in enumerate(unit.roads) if name in PLOT_ROADS]
     result = evaluate_policy_on_suite(factories[unit.policy], name=unit.policy, cases=cases,
                                       n_seeds=unit.n_seeds, case_indices=[_SUITE_INDEX[n] for n in unit.roads],
-                                      env_kwargs={"duration": unit.duration, "observation": unit.observation},
+                                      env_kwargs={"duration": unit.duration,
+                                                  **env_kwargs_for(unit.policy, unit.observation)},
                                       record=RECORD_KEYS if recorded else ())
     # object arrays (the comfort class's names) as fixed-width strings, so that a stored unit
     # loads without pickle and equals a computed one
@@ -91,6 +92,16 @@ def evaluate_unit(unit: PolicyUnit) -> dict[str, np.ndarray]:
     for key, value in result.records.items():
         out[f"record/{key}"] = value[:, recorded, :]
     return out
+
+
+def env_kwargs_for(policy: str, observation: Sequence[str]) -> dict[str, Any]:
+    """The env options ``policy`` runs in: the benchmark's ``observation``, with what a registry
+    law needs beyond it (the road preview of the laws that see ahead)."""
+    from controllers import registry
+
+    if policy in registry.REGISTRY:
+        return registry.get(policy).env_kwargs(observation)
+    return {"observation": tuple(observation)}
 
 
 def _assemble(name: str, roads: Sequence[str], parts: Sequence[Mapping[str, np.ndarray]]) -> EvaluationResult:

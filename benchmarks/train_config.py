@@ -35,7 +35,8 @@ DEFAULT_REWARD_WEIGHTS: Mapping[str, float] = MappingProxyType(
 DEFAULT_HYPERPARAMETERS: Mapping[str, Mapping[str, Any]] = MappingProxyType({
     "sac": MappingProxyType({"net_arch": (64, 64), "learning_rate": 3e-4, "batch_size": 512, "buffer_size": 500_000,
                              "learning_starts": 20_000, "gamma": 0.99, "tau": 0.005, "train_freq": 1,
-                             "gradient_steps": 1, "n_steps": 20, "ent_coef": "auto_0.01", "use_sde": False}),
+                             "gradient_steps": 1, "n_steps": 20, "ent_coef": "auto_0.01", "use_sde": False,
+                             "target_entropy": "auto"}),
     "td3": MappingProxyType({"net_arch": (64, 64), "learning_rate": 1e-3, "batch_size": 512, "buffer_size": 500_000,
                              "learning_starts": 20_000, "gamma": 0.99, "tau": 0.005, "train_freq": 1,
                              "gradient_steps": 1, "n_steps": 20, "action_noise": 0.1}),

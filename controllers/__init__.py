@@ -9,8 +9,11 @@ unchanged. See ``controllers.base`` for the contract.
 Laws: ``PassiveController`` (constant current), ``SkyhookController`` (eq. 28),
 ``SensitivityController`` (the paper's eqs. 4-15), and beyond the paper ``GroundhookController``,
 ``HybridController``, ``ADDController``, ``SHADDController``, ``ClippedLQRController``.
-``sensitivity_closed_loop_jacobian`` checks the stability claim of eq. (27). ``SB3AgentPolicy``
-wraps a trained Stable-Baselines3 agent (``agents/``) in the same API.
+``sensitivity_closed_loop_jacobian`` checks the stability claim of eq. (27). With the road ahead
+(a preview observation): ``PreviewLQRController`` (the clipped LQR with the LQ-optimal road
+feedforward) and ``MPCController`` (receding horizon on the env's own model; the ``optimal``
+extra). ``SB3AgentPolicy`` wraps a trained Stable-Baselines3 agent (``agents/``) in the same API;
+``registry`` names them all.
 """
 
 from __future__ import annotations
@@ -20,7 +23,9 @@ from .base import Controller, EnvDescription, check_gain, describe_env
 from .groundhook import DEFAULT_GROUNDHOOK_C_GND, GroundhookController
 from .hybrid import DEFAULT_HYBRID_ALPHA, DEFAULT_HYBRID_GAIN, HybridController
 from .lqr import DEFAULT_LQR_WEIGHTS, ClippedLQRController, LQRDesign, lqr_design
+from .mpc import MPCController
 from .open_loop import OpenLoopPolicy
+from .preview_lqr import PreviewLQRController
 from .passive import DEFAULT_PASSIVE_CURRENT, PassiveController
 from .sensitivity import (
     DEFAULT_SENSITIVITY_LEAK,
@@ -42,7 +47,8 @@ __all__ = [
     "Controller", "EnvDescription", "describe_env", "check_gain",
     "PassiveController", "SkyhookController", "SensitivityController",
     "GroundhookController", "HybridController", "ADDController", "SHADDController",
-    "ClippedLQRController", "LQRDesign", "lqr_design", "OpenLoopPolicy",
+    "ClippedLQRController", "LQRDesign", "lqr_design", "OpenLoopPolicy", "PreviewLQRController",
+    "MPCController",
     "sensitivity_step", "sensitivity_closed_loop_rhs", "sensitivity_equilibrium",
     "sensitivity_closed_loop_jacobian", "ClosedLoopLinearisation",
     "DEFAULT_PASSIVE_CURRENT", "PAPER_SKYHOOK_C_SKY", "DEFAULT_SKYHOOK_C_SKY",
@@ -51,7 +57,7 @@ __all__ = [
     "DEFAULT_HYBRID_GAIN", "DEFAULT_HYBRID_ALPHA", "DEFAULT_SH_ADD_ALPHA", "DEFAULT_LQR_WEIGHTS",
 ]
 
-#: Every controller class, by name.
+#: Every feedback law's class, by name (the laws that see the road ahead: ``registry``).
 CONTROLLERS = {cls.__name__: cls for cls in (
     PassiveController, SkyhookController, SensitivityController, GroundhookController,
     HybridController, ADDController, SHADDController, ClippedLQRController)}

@@ -25,7 +25,9 @@ from .add import ADDController
 from .groundhook import GroundhookController
 from .hybrid import HybridController
 from .lqr import DEFAULT_LQR_WEIGHTS, ClippedLQRController
+from .mpc import MPCController
 from .passive import PassiveController
+from .preview_lqr import PreviewLQRController
 from .sensitivity import PAPER_SENSITIVITY_MU1, PAPER_SENSITIVITY_MU2, SensitivityController
 from .sh_add import SHADDController
 from .skyhook import PAPER_SKYHOOK_C_SKY, SkyhookController
@@ -52,9 +54,15 @@ class ControllerSpec:
     preview: bool = False
     build: ControllerBuilder | None = None
     gains: tuple[str, ...] | None = None
+    #: observation entries the law reads beyond the benchmark's, and the env options they need
+    observation_extra: tuple[str, ...] = ()
+    env_options: Mapping[str, Any] = field(default_factory=dict)
+    #: run by the benchmark only when named (``--policies``): too slow for every run
+    optional: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "default_gains", MappingProxyType(dict(self.default_gains)))
+        object.__setattr__(self, "env_options", MappingProxyType(dict(self.env_options)))
         if self.grid is not None:
             object.__setattr__(self, "grid", MappingProxyType({k: tuple(v) for k, v in self.grid.items()}))
         if self.gains is None:
@@ -81,6 +89,12 @@ class ControllerSpec:
         self._check(gains)
         return lambda env: self.make(env, **gains)
 
+    def env_kwargs(self, observation: Sequence[str]) -> dict[str, Any]:
+        """Env options of a benchmark env observing ``observation`` that this law can run in:
+        its extra observation entries appended, its env options added."""
+        extra = tuple(name for name in self.observation_extra if name not in observation)
+        return {"observation": (*observation, *extra), **self.env_options}
+
 
 REGISTRY: dict[str, ControllerSpec] = {}
 
@@ -101,9 +115,11 @@ def get(name: str) -> ControllerSpec:
         raise KeyError(f"unknown controller {name!r}; known: {names()}") from None
 
 
-def names(*, preview: bool | None = None) -> list[str]:
-    """Registered names in registration order (only those with ``spec.preview == preview`` if given)."""
-    return [n for n, s in REGISTRY.items() if preview is None or s.preview == preview]
+def names(*, preview: bool | None = None, optional: bool | None = None) -> list[str]:
+    """Registered names in registration order (only those with ``spec.preview == preview`` and
+    ``spec.optional == optional`` if given)."""
+    return [n for n, s in REGISTRY.items() if (preview is None or s.preview == preview)
+            and (optional is None or s.optional == optional)]
 
 
 def factory(name: str, **gains: Any) -> PolicyFactory:
@@ -114,6 +130,11 @@ def factory(name: str, **gains: Any) -> PolicyFactory:
 def _clipped_lqr(env: Any, **weights: float) -> ClippedLQRController:
     """The clipped LQR with ``weights`` (per LQR cost term) over DEFAULT_LQR_WEIGHTS."""
     return ClippedLQRController(env, weights={**DEFAULT_LQR_WEIGHTS, **weights})
+
+
+def _preview_lqr(env: Any, preview_time: float | None = None, **weights: float) -> PreviewLQRController:
+    """The preview LQR with ``weights`` (per LQR cost term) over DEFAULT_LQR_WEIGHTS."""
+    return PreviewLQRController(env, weights={**DEFAULT_LQR_WEIGHTS, **weights}, preview_time=preview_time)
 
 
 def _builtin() -> None:
@@ -150,6 +171,18 @@ def _builtin() -> None:
     register(ControllerSpec("sensitivity-paper", SensitivityController,
                             "the paper's sensitivity law, the paper's gains",
                             {"mu1": PAPER_SENSITIVITY_MU1, "mu2": PAPER_SENSITIVITY_MU2}))
+    # the road ahead: 0.5 s at 10 ms spacing resolves the feedforward kernel's 10 Hz wheel mode
+    register(ControllerSpec(
+        "preview-lqr", PreviewLQRController, "clipped LQR with 0.5 s of road preview (feedforward)",
+        preview=True, build=_preview_lqr, gains=(*DEFAULT_LQR_WEIGHTS, "preview_time"),
+        observation_extra=("tire_deflection", "road_velocity", "road_velocity_preview"),
+        env_options={"preview_time": 0.5, "preview_points": 50}))
+    register(ControllerSpec(
+        "mpc", MPCController, "receding-horizon optimum over 0.1 s of preview (CasADi, IPOPT)",
+        {"horizon": 0.1}, preview=True, optional=True,
+        observation_extra=("body_pos", "wheel_pos", "road_height", "road_velocity", "road_preview",
+                           "road_velocity_preview"),
+        env_options={"preview_time": 0.1, "preview_points": 20}))
 
 
 _builtin()

@@ -92,8 +92,8 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
     period: ``comfort`` (z_s'')^2 [m^2/s^4]; ``road_holding`` (tire_force / static load)^2;
     ``working_space`` (deflection / stroke)^2; ``effort`` (current / I_max)^2; ``comfort_wk``
     a_w^2 [m^2/s^4], z_s'' through the Wk filter (the quantity of the episode's a_w).
-    Weights (``reward_weights``) default to comfort 1, road_holding 10, working_space 1,
-    effort 0.1, comfort_wk 0. ``info["reward_<term>"]`` holds each weighted term with its sign;
+    Weights (``reward_weights``) default to comfort_wk 1, road_holding 1, working_space 1,
+    effort 0.01, comfort 0: the return then ranks the classical laws as the benchmark's a_w does. ``info["reward_<term>"]`` holds each weighted term with its sign;
     they add up to the reward exactly.
 
     ## Starting State
@@ -138,9 +138,11 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
       ISO 8608 roads by shaping filter, generated as the episode runs (``method="harmonic"``
       keeps the harmonic superposition); episode metrics at the physics rate; the env
       truncates itself at ``duration`` (no registered TimeLimit); ``render_fps`` is the control
-      rate; ``sim_dt`` outside RK4's stability region is refused. Options added: the
-      ``comfort_wk`` reward term (weight 0 by default) and ``wk_state`` observation, road
-      preview, observation noise, the force action.
+      rate; ``sim_dt`` outside RK4's stability region is refused. The ``comfort_wk``
+      term (a_w^2) and the ``wk_state`` observation; the default reward is now Wk-weighted
+      (comfort_wk 1, road_holding 1, working_space 1, effort 0.01; the unweighted comfort
+      term, 1 before, is 0: pass ``reward_weights`` for the old reward); road preview,
+      observation noise and the force action as options.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 200}

@@ -61,10 +61,12 @@ DEFAULT_MAX_FORCE = 4000.0   # [N], bound of the force action
 DEFAULT_OBSERVATION: tuple[str, ...] = (
     "deflection", "deflection_rate", "body_vel", "body_acc", "wheel_vel", "current")
 
-#: Default weights of the cost terms (reward = -sum of weight * term). Chosen so that comfort
-#: dominates and the other terms are of order 0.1-1 of it on an ISO class C road at 20 m/s.
+#: Default weights of the cost terms (reward = -sum of weight * term): the Wk-weighted comfort
+#: the benchmark scores (a_w^2), with road holding, working space and effort as smaller terms.
+#: On the training roads (ISO 8608 B-D, 36-108 km/h) the classical laws rank by return as by
+#: a_w (tests/test_reward_ranking.py).
 DEFAULT_REWARD_WEIGHTS: Mapping[str, float] = MappingProxyType(
-    {"comfort": 1.0, "road_holding": 10.0, "working_space": 1.0, "effort": 0.1, "comfort_wk": 0.0})
+    {"comfort": 0.0, "road_holding": 1.0, "working_space": 1.0, "effort": 0.01, "comfort_wk": 1.0})
 
 
 class FrozenMapping(dict):

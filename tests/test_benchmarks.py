@@ -70,9 +70,12 @@ def test_unknown_names_are_refused(tmp_path: Path) -> None:
 def test_every_listed_policy_builds_on_the_benchmark_env() -> None:
     from mr_suspension_env.vector_env import MRQuarterCarVectorEnv
 
-    env = MRQuarterCarVectorEnv(2, observation=compare_policies.BENCHMARK_OBSERVATION)
-    obs, _ = env.reset(seed=0)
+    from benchmarks.policy_units import env_kwargs_for
+
     for name, factory in compare_policies.policy_factories().items():
+        env = MRQuarterCarVectorEnv(2, duration=0.1,
+                                    **env_kwargs_for(name, compare_policies.BENCHMARK_OBSERVATION))
+        obs, _ = env.reset(seed=0)
         action, _ = factory(env).predict(obs)
         assert action.shape == (2, 1), name
 

@@ -112,7 +112,7 @@ def test_info_contract_and_reward_terms_sum_exactly() -> None:
             assert key in info
         assert type(reward) is float and type(terminated) is bool and type(truncated) is bool
         terms = [info[key] for key in REWARD_TERM_KEYS]
-        assert reward == terms[0] + terms[1] + terms[2] + terms[3]  # exactly, in this order
+        assert reward == terms[0] + terms[1] + terms[2] + terms[3] + terms[4]  # exactly, in this order
         assert all(t <= 0.0 for t in terms)
         values = dict(zip(env.observation_names, obs))
         assert info["body_acc"] == pytest.approx(float(values["body_acc"]), rel=1e-6)

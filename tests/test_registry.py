@@ -22,9 +22,15 @@ def test_every_registered_controller_builds_and_acts_with_its_default_gains(env)
     obs, _ = env.reset(seed=0)
     for name, spec in registry.REGISTRY.items():
         assert isinstance(spec.preview, bool) and spec.name == name
-        policy = spec.make(env)
+        if spec.observation_extra or spec.env_options:  # the env it needs beyond the benchmark's
+            own = MRQuarterCarVectorEnv(2, duration=0.1,
+                                        **spec.env_kwargs(compare_policies.BENCHMARK_OBSERVATION))
+            policy, (observation, _) = spec.make(own), own.reset(seed=0)
+        else:
+            policy, observation = spec.make(env), obs
         assert isinstance(policy, spec.law), name
-        action, _ = policy.predict(obs)
+        assert spec.preview == getattr(policy, "sees_road_ahead", False), name
+        action, _ = policy.predict(observation)
         assert action.shape == (2, 1), name
         for gain, value in spec.default_gains.items():
             assert policy.gains()[gain] == value, (name, gain)
