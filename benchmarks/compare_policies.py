@@ -57,6 +57,8 @@ BENCHMARK_OBSERVATION = ("deflection", "deflection_rate", "body_vel", "body_acc"
                          "current", "tire_deflection")
 DEFAULT_AGENT = Path(__file__).resolve().parent.parent / "agents" / "sac_default"
 REFERENCE = "passive-0A"
+#: Solve figures that describe the run rather than the results: written apart from results.json.
+LIMIT_RUN_FIGURES = ("cache_hits", "solved", "workers", "wall_time_s", "solve_time_s")
 TABLE_METRICS = ("body_acc_wk_rms", "body_acc_rms", "vdv", "dlc", "deflection_rms", "current_mean")
 
 
@@ -160,7 +162,9 @@ def write_outputs(results: dict[str, EvaluationResult], out: Path, config: dict[
                   limit: dict[str, Any] | None = None) -> str:
     """Write the tables, CSV, JSON and plots; with the limit rows in ``results`` also each
     policy's share of the passive-to-limit gap (``share_of_gap.csv``, ``share_of_gap.png``)
-    and ``limit``, the solve figures, in results.json."""
+    and ``limit``, the solve figures: in results.json those that do not depend on the run (the
+    Ray and serial backends, a cold and a warm cache write the same file), the run's own (cache
+    hits, solves, workers, wall times) in ``limit_run.json``."""
     out.mkdir(parents=True, exist_ok=True)
     rows = list(_rows(results))
     write_csv(out / "results.csv", ["policy", "road", "metric", "mean", "ci95_half_width",
@@ -175,7 +179,8 @@ def write_outputs(results: dict[str, EvaluationResult], out: Path, config: dict[
                     for row in rows],
     }
     if limit is not None:
-        payload["limit"] = limit
+        payload["limit"] = {k: v for k, v in limit.items() if k not in LIMIT_RUN_FIGURES}
+        write_json(out / "limit_run.json", {k: v for k, v in limit.items() if k in LIMIT_RUN_FIGURES})
         write_csv(out / "share_of_gap.csv", ["policy", "road", "metric", "share_mean", "ci95_half_width"],
                   gap_rows(results, REFERENCE))
     write_json(out / "results.json", payload)
@@ -279,10 +284,7 @@ def cli(argv: Sequence[str] | None = None) -> dict[str, EvaluationResult]:
     # finished units, for a resumed run (runs/, never the committed reference folder)
     units_folder = (RUNS / "compare" if args.update_reference else out) / "units"
     roads = args.roads or [case.name for case in (QUICK_SUITE if args.quick else ROAD_SUITE)]
-    from controllers import registry
-
-    optional = set(registry.names(optional=True))  # run only when named (MPC: slow)
-    all_policies = [name for name in policy_factories(args.agent) if name not in optional]
+    all_policies = list(policy_factories(args.agent))
     if args.update_reference and "sac-agent" not in all_policies:
         raise SystemExit("mr-compare-policies: --update-reference needs stable-baselines3 (the rl extra), "
                          "so that the shipped agent stays in the reference results/compare/")
@@ -297,7 +299,8 @@ def cli(argv: Sequence[str] | None = None) -> dict[str, EvaluationResult]:
     suite = {case.name: (i, case) for i, case in enumerate(ROAD_SUITE)}
     bounds, limit, note = benchmark_limit(limit_mode, [suite[r][1] for r in roads], [suite[r][0] for r in roads],
                                           n_seeds, args.duration, args.limit_cache, args.workers,
-                                          {"observation": BENCHMARK_OBSERVATION}, RECORD_KEYS)
+                                          {"observation": BENCHMARK_OBSERVATION}, RECORD_KEYS,
+                                          execution=execution)
     results.update(bounds)
     config = {"roads": roads, "policies": policies, "seeds_per_road": n_seeds, "duration": args.duration,
               "quick": args.quick, "observation": list(BENCHMARK_OBSERVATION), "limit": limit_mode}

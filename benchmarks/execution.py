@@ -34,8 +34,8 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-__all__ = ["BACKENDS", "EXECUTION_DESTS", "run_units", "available_cpus", "UnitStore", "unit_key", "code_fingerprint",
-           "add_execution_arguments", "execution_options", "require_ray"]
+__all__ = ["BACKENDS", "EXECUTION_DESTS", "run_units", "available_cpus", "init_ray", "UnitStore", "unit_key",
+           "code_fingerprint", "add_execution_arguments", "execution_options", "require_ray"]
 
 BACKENDS = ("serial", "processes", "ray")
 U = TypeVar("U")
@@ -240,18 +240,35 @@ def _run_on_processes(fn: Callable[[Any], Any], units: Sequence[Any], pending: S
                 os.environ[name] = value
 
 
+def init_ray(address: str | None = None, num_cpus: int | None = None) -> bool:
+    """Connect this process to Ray unless it is: to the cluster at ``address``, else to a new
+    local Ray with ``num_cpus`` (default: all), never to another local Ray that happens to be
+    running. Whether Ray was started here (then the caller shuts it down)."""
+    ray = require_ray()
+    if ray.is_initialized():
+        return False
+    if address is not None and num_cpus is not None:
+        raise ValueError("num_cpus sets up a local Ray; a cluster at an address has its own CPUs")
+    ray.init(address=address or "local", num_cpus=num_cpus, include_dashboard=False, logging_level="warning")
+    return True
+
+
+def _apply(fn: Callable[[Any], Any], unit: Any) -> Any:
+    """The Ray task of every unit: ``fn(unit)``."""
+    return fn(unit)
+
+
 def _run_on_ray(fn: Callable[[Any], Any], units: Sequence[Any], pending: Sequence[int],
                 finished: Callable[[int, Any], None], address: str | None, num_cpus: int | None,
                 max_retries: int) -> None:
     """One Ray task per pending unit; ``finished(i, result)`` as each arrives (any order)."""
     ray = require_ray()
-    started_here = not ray.is_initialized()
-    if started_here:
-        ray.init(address=address, num_cpus=num_cpus, include_dashboard=False, logging_level="warning",
-                 log_to_driver=True, configure_logging=True)
+    started_here = init_ray(address, num_cpus)
     try:
-        task = ray.remote(num_cpus=1, max_retries=max_retries, retry_exceptions=False)(fn)
-        refs = {task.remote(units[i]): i for i in pending}
+        # any picklable callable (a partial too): shipped once, applied by a module-level task
+        task = ray.remote(num_cpus=1, max_retries=max_retries, retry_exceptions=False)(_apply)
+        fn_ref = ray.put(fn)
+        refs = {task.remote(fn_ref, units[i]): i for i in pending}
         try:
             while refs:
                 done, _ = ray.wait(list(refs), num_returns=1)

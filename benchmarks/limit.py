@@ -203,12 +203,15 @@ def default_workers() -> int:
 
 
 def map_units(fn: Callable[[Any], Any], units: Sequence[Any], workers: int, store: UnitStore | None = None,
-              keys: Sequence[str] | None = None) -> list[Any]:
+              keys: Sequence[str] | None = None, execution: Mapping[str, Any] | None = None) -> list[Any]:
     """``[fn(u) for u in units]``, in order: the one place where the limit's solves are
     dispatched, through ``execution.run_units`` (in this process for one worker, else over
     ``workers`` spawned processes with one BLAS thread each). With ``store`` and ``keys``,
     stored units are loaded and each finished one is stored as it arrives, so an interrupted
-    run keeps what it solved."""
+    run keeps what it solved. ``execution`` with ``backend="ray"`` (``run_units``' keywords,
+    e.g. from ``execution_options``) runs them as Ray tasks instead."""
+    if execution is not None and execution.get("backend") == "ray":
+        return run_units(fn, units, store=store, keys=keys, **execution)
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     backend = "serial" if workers == 1 or len(units) <= 1 else "processes"
@@ -216,8 +219,8 @@ def map_units(fn: Callable[[Any], Any], units: Sequence[Any], workers: int, stor
 
 
 def solve_limits(units: Sequence[LimitUnit], cache: LimitCache, workers: int = 1,
-                 solve: Callable[[LimitUnit], LimitSolution] = solve_unit
-                 ) -> tuple[list[LimitSolution], dict[str, Any]]:
+                 solve: Callable[[LimitUnit], LimitSolution] = solve_unit,
+                 execution: Mapping[str, Any] | None = None) -> tuple[list[LimitSolution], dict[str, Any]]:
     """The solution of every unit (in order), read from ``cache`` or solved (each distinct key
     once, over ``workers``) and stored; and the run's figures (hits, solves, wall time)."""
     started = time.perf_counter()
@@ -227,7 +230,7 @@ def solve_limits(units: Sequence[LimitUnit], cache: LimitCache, workers: int = 1
     distinct = sorted(dict.fromkeys(keys), key=lambda key: first[key].objective != "body_acc_wk_rms")
     hits = sum(cache.path(key).is_file() for key in distinct)
     arrays = map_units(functools.partial(_solved, solve), [first[key] for key in distinct], workers,
-                       store=cache, keys=distinct)
+                       store=cache, keys=distinct, execution=execution)
     found = {key: _from_arrays(data) for key, data in zip(distinct, arrays)}
     solved = list(found.values())
     figures = {"units": len(units), "distinct": len(distinct), "cache_hits": hits,
@@ -249,6 +252,7 @@ def suite_units(cases: Sequence[RoadCase], case_indices: Sequence[int], n_seeds:
 def limit_results(cases: Sequence[RoadCase], case_indices: Sequence[int], n_seeds: int, duration: float,
                   cache: LimitCache, workers: int = 1, env_kwargs: Mapping[str, Any] | None = None,
                   record: Sequence[str] = (), rows: Mapping[str, str] = LIMIT_ROWS,
+                  execution: Mapping[str, Any] | None = None,
                   **settings: Any) -> tuple[dict[str, EvaluationResult], dict[str, Any]]:
     """The limit rows (``rows``: name -> objective) of a run, as the policies' results: each
     row's sequences replayed through one native vector env on the same realisations. Checks
@@ -261,7 +265,7 @@ def limit_results(cases: Sequence[RoadCase], case_indices: Sequence[int], n_seed
         if name in settings:
             env_kwargs[name] = settings[name]
     units = suite_units(cases, case_indices, n_seeds, duration, tuple(rows.values()), **settings)
-    solutions, figures = solve_limits(units, cache, workers)
+    solutions, figures = solve_limits(units, cache, workers, execution=execution)
     per_row = len(cases) * n_seeds
     results: dict[str, EvaluationResult] = {}
     worst = 0.0
@@ -316,8 +320,8 @@ def cached(units: Sequence[LimitUnit], cache: LimitCache) -> tuple[int, int]:
 def benchmark_limit(mode: str, cases: Sequence[RoadCase], case_indices: Sequence[int], n_seeds: int,
                     duration: float, cache_folder: Path | str = DEFAULT_CACHE, workers: int = 1,
                     env_kwargs: Mapping[str, Any] | None = None, record: Sequence[str] = (),
-                    rows: Mapping[str, str] = LIMIT_ROWS, **settings: Any
-                    ) -> tuple[dict[str, EvaluationResult], dict[str, Any] | None, str]:
+                    rows: Mapping[str, str] = LIMIT_ROWS, execution: Mapping[str, Any] | None = None,
+                    **settings: Any) -> tuple[dict[str, EvaluationResult], dict[str, Any] | None, str]:
     """The limit rows of a benchmark run for ``mode`` "on" (solve what the cache lacks), "off",
     or "auto" (only when every solve is cached, so the run stays fast): (results by row name,
     the solve figures or None, a one-line note on what was done). ``rows`` and ``settings``
@@ -341,6 +345,7 @@ def benchmark_limit(mode: str, cases: Sequence[RoadCase], case_indices: Sequence
                               f"{cache.folder}/; --limit on solves them (each 10-30 s on one core for a "
                               f"10 s road, over --workers processes)")
     results, figures = limit_results(cases, case_indices, n_seeds, duration, cache, workers,
-                                     env_kwargs=env_kwargs, record=record, rows=rows, **settings)
+                                     env_kwargs=env_kwargs, record=record, rows=rows, execution=execution,
+                                     **settings)
     return results, figures, (f"limit rows: {figures['solved']} solved, {figures['cache_hits']} from "
                               f"{cache.folder}/ in {figures['wall_time_s']:.1f} s on {workers} workers")

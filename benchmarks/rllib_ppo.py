@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.execution import require_ray
+from benchmarks.execution import init_ray
 
 __all__ = ["ENV", "build", "policy_currents", "main"]
 
@@ -34,7 +34,7 @@ def build(num_envs: int = 64, env_runners: int = 0, duration: float = 2.0, seed:
           batch: int | None = None, env_config: Mapping[str, Any] | None = None) -> Any:
     """A PPO algorithm on ``num_envs`` quarter cars per env runner (``env_runners`` remote
     runners; 0: sampling in this process), ``duration`` s episodes."""
-    require_ray()
+    init_ray()  # a new local Ray (RLlib would join any Ray running here)
     import gymnasium as gym
     from ray.rllib.algorithms.ppo import PPOConfig
 

@@ -23,7 +23,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from benchmarks.execution import require_ray
+from benchmarks.execution import init_ray, require_ray
 from benchmarks.reporting import RUNS, markdown_table, write_atomic, write_json
 
 __all__ = ["parse_grid", "trial_name", "trial", "sweep", "main"]
@@ -110,13 +110,11 @@ def sweep(grid: Mapping[str, Sequence[Any]], seeds: Sequence[int], base: Sequenc
         raise ValueError(f"need chunks >= 1 and total_steps >= chunks, got {chunks} and {total_steps}")
     if not seeds:
         raise ValueError("give at least one seed (--seeds 0 1 ...)")
-    ray = require_ray()
+    require_ray()
     from ray import tune
     from ray.tune.schedulers import ASHAScheduler
 
-    if not ray.is_initialized():
-        ray.init(address=ray_address, num_cpus=None if ray_address else num_cpus, include_dashboard=False,
-                 logging_level="warning")
+    init_ray(ray_address, None if ray_address else num_cpus)
     out = Path(out).resolve()
     trainable = tune.with_resources(tune.with_parameters(trial, out=str(out), base=list(base),
                                                          total_steps=total_steps, chunks=chunks), {"cpu": 1})

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.execution import require_ray
+from benchmarks.execution import init_ray, require_ray
 
 __all__ = ["SEARCHES", "PENALTY", "search_space", "trial", "search"]
 
@@ -95,12 +95,10 @@ def search(controller: str, kind: str, n_seeds: int, ref_aw: np.ndarray, ref_dlc
         raise ValueError(f"unknown search {kind!r}; choose from {list(SEARCHES)}")
     if controller not in GRIDS:
         raise ValueError(f"{controller!r} has no tuning grid; choose from {list(GRIDS)}")
-    ray = require_ray()
+    require_ray()
     from ray import tune
 
-    if not ray.is_initialized():
-        ray.init(address=ray_address, num_cpus=None if ray_address else num_cpus, include_dashboard=False,
-                 logging_level="warning")
+    init_ray(ray_address, None if ray_address else num_cpus)
     trainable = tune.with_resources(tune.with_parameters(trial, controller=controller, n_seeds=n_seeds,
                                                          ref_aw=ref_aw, ref_dlc=ref_dlc), {"cpu": 1})
     folder = Path(folder).resolve()

@@ -140,7 +140,7 @@ def _kill_first_running_unit(stop: threading.Event, killed: list[int]) -> None:
                 title = (entry / "cmdline").read_bytes()
             except OSError:
                 continue
-            if title.startswith(b"ray::evaluate_unit"):
+            if title.startswith(b"ray::_apply"):
                 os.kill(int(entry.name), signal.SIGKILL)
                 killed.append(int(entry.name))
                 return
