@@ -284,7 +284,10 @@ def cli(argv: Sequence[str] | None = None) -> dict[str, EvaluationResult]:
     # finished units, for a resumed run (runs/, never the committed reference folder)
     units_folder = (RUNS / "compare" if args.update_reference else out) / "units"
     roads = args.roads or [case.name for case in (QUICK_SUITE if args.quick else ROAD_SUITE)]
-    all_policies = list(policy_factories(args.agent))
+    from controllers import registry
+
+    optional = set(registry.names(optional=True))  # run only when named (MPC: slow)
+    all_policies = [name for name in policy_factories(args.agent) if name not in optional]
     if args.update_reference and "sac-agent" not in all_policies:
         raise SystemExit("mr-compare-policies: --update-reference needs stable-baselines3 (the rl extra), "
                          "so that the shipped agent stays in the reference results/compare/")
