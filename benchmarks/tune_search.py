@@ -85,16 +85,22 @@ def trial(config: dict[str, Any], controller: str, n_seeds: int, ref_aw: np.ndar
 
 def search(controller: str, kind: str, n_seeds: int, ref_aw: np.ndarray, ref_dlc: np.ndarray, folder: Path, *,
            samples: int = 16, asha: bool = False, seed: int = 0, resume: bool = False,
-           ray_address: str | None = None, num_cpus: int | None = None) -> dict[str, Any]:
-    """Run (or ``resume``) one Tune search of ``controller``'s gains; every finished trial's
-    figures and the winner (the grid's rule). ``samples`` is the number of sampled points
-    (ignored by ``tune-grid``, which tries each grid point once)."""
+           ray_address: str | None = None, num_cpus: int | None = None,
+           grid: Mapping[str, Sequence[Any]] | None = None) -> dict[str, Any]:
+    """Run (or ``resume``) one Tune search of ``controller``'s gains over ``grid`` (default its
+    registry grid; a part of it narrows the search); every finished trial's figures and the
+    winner (the grid's rule). ``samples`` is the number of sampled points (ignored by
+    ``tune-grid``, which tries each grid point once)."""
     from benchmarks.tune_controllers import GRIDS
 
     if kind not in SEARCHES:
         raise ValueError(f"unknown search {kind!r}; choose from {list(SEARCHES)}")
     if controller not in GRIDS:
         raise ValueError(f"{controller!r} has no tuning grid; choose from {list(GRIDS)}")
+    grid = dict(GRIDS[controller] if grid is None else grid)
+    unknown = sorted(set(grid) - set(GRIDS[controller]))
+    if unknown or not grid:
+        raise ValueError(f"{controller!r} tunes {list(GRIDS[controller])}; got {list(grid)}")
     require_ray()
     from ray import tune
 
@@ -106,15 +112,15 @@ def search(controller: str, kind: str, n_seeds: int, ref_aw: np.ndarray, ref_dlc
     if resume and tune.Tuner.can_restore(str(path)):
         tuner = tune.Tuner.restore(str(path), trainable, resume_errored=True)
     else:
-        tuner = tune.Tuner(trainable, param_space=search_space(GRIDS[controller], kind),
+        tuner = tune.Tuner(trainable, param_space=search_space(grid, kind),
                            tune_config=_tune_config(kind, samples, asha, n_seeds, seed),
                            run_config=tune.RunConfig(name=controller, storage_path=str(folder), verbose=0))
-    grid = tuner.fit()
+    results = tuner.fit()
     points = []
-    for result in grid:
+    for result in results:
         if result.error is not None or not result.metrics:
             continue
-        gains = {name: result.config[name] for name in GRIDS[controller]}
+        gains = {name: result.config[name] for name in grid}
         points.append({"gains": gains, "seeds": int(result.metrics["seeds"]),
                        **{key: float(result.metrics[key]) for key in ("a_w_ratio", "dlc_ratio", "objective")}})
     points.sort(key=lambda p: (p["objective"], sorted(p["gains"].items(), key=str)))

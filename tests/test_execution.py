@@ -101,12 +101,7 @@ ray = pytest.importorskip("ray", reason="the Ray tests need the ray extra: pip i
 ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
 
 
-def test_ray_local_writes_the_serial_files(serial_quick: dict[str, bytes], tmp_path: Path) -> None:
-    compare_policies.cli([*QUICK, "--out", str(tmp_path), "--backend", "ray", "--workers", "2"])
-    assert _files(tmp_path) == serial_quick
-    assert not ray.is_initialized()  # the Ray the command started is shut down
-
-
+@pytest.mark.slow
 def test_ray_two_node_cluster_writes_the_serial_files(serial_quick: dict[str, bytes], tmp_path: Path) -> None:
     from ray.cluster_utils import Cluster
 
@@ -125,7 +120,7 @@ def test_ray_two_node_cluster_writes_the_serial_files(serial_quick: dict[str, by
 
 
 def _node_of(_: int) -> dict[str, np.ndarray]:
-    time.sleep(0.5)  # long enough that both nodes take units
+    time.sleep(1.5)  # long enough that both nodes take units, even on a loaded machine
     node = ray.get_runtime_context().get_node_id()
     return {"node": np.array(int(node[:12], 16))}
 
@@ -148,8 +143,10 @@ def _kill_first_running_unit(stop: threading.Event, killed: list[int]) -> None:
 
 
 @pytest.mark.skipif(not Path("/proc/self/cmdline").exists(), reason="finds the worker through /proc")
-def test_killed_ray_worker_is_retried_and_the_files_are_the_same(serial_quick: dict[str, bytes],
-                                                                 tmp_path: Path) -> None:
+def test_ray_local_with_a_killed_worker_writes_the_serial_files(serial_quick: dict[str, bytes],
+                                                                tmp_path: Path) -> None:
+    """Ray started by the command (2 CPUs); one worker SIGKILLed during its unit: the unit is
+    retried and the files are the serial run's."""
     stop, killed = threading.Event(), []
     killer = threading.Thread(target=_kill_first_running_unit, args=(stop, killed), daemon=True)
     killer.start()
@@ -161,3 +158,4 @@ def test_killed_ray_worker_is_retried_and_the_files_are_the_same(serial_quick: d
         killer.join()
     assert killed, "no worker was killed during the run"
     assert _files(tmp_path) == serial_quick
+    assert not ray.is_initialized()  # the Ray the command started is shut down

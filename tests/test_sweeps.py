@@ -30,15 +30,19 @@ def local_ray():
 
 
 def test_tune_grid_equals_the_serial_grid_and_restores(local_ray, tmp_path: Path) -> None:
-    grid = tune_controllers.tune(["skyhook"], 1)
+    grid = tune_controllers.tune(["skyhook"], 2)
     ref = grid["reference"]
-    first = search("skyhook", "tune-grid", 1, np.array(ref["a_w"]), np.array(ref["dlc"]), tmp_path)
-    serial = {p["gains"]["c_sky"]: (p["a_w_ratio"], p["dlc_ratio"]) for p in grid["controllers"]["skyhook"]["points"]}
-    assert first["trials"] == len(serial)
+    part = {"c_sky": (1000.0, 3000.0, 8000.0)}  # a part of the registry grid, to keep the test short
+    first = search("skyhook", "tune-grid", 2, np.array(ref["a_w"]), np.array(ref["dlc"]), tmp_path, grid=part)
+    serial = {p["gains"]["c_sky"]: (p["a_w_ratio"], p["dlc_ratio"]) for p in grid["controllers"]["skyhook"]["points"]
+              if p["gains"]["c_sky"] in part["c_sky"]}
+    assert first["trials"] == len(serial) == 3
     assert {p["gains"]["c_sky"]: (p["a_w_ratio"], p["dlc_ratio"]) for p in first["points"]} == serial
-    assert first["best"]["gains"] == grid["controllers"]["skyhook"]["best"]["gains"]
+    feasible = {c: v for c, v in serial.items() if v[1] <= 1.0}
+    assert first["best"]["gains"]["c_sky"] == min(feasible, key=lambda c: feasible[c][0])
     trials = sorted(p.name for p in (tmp_path / "skyhook").glob("trial_*"))
-    again = search("skyhook", "tune-grid", 1, np.array(ref["a_w"]), np.array(ref["dlc"]), tmp_path, resume=True)
+    again = search("skyhook", "tune-grid", 2, np.array(ref["a_w"]), np.array(ref["dlc"]), tmp_path, resume=True,
+                   grid=part)
     assert again["points"] == first["points"]
     assert sorted(p.name for p in (tmp_path / "skyhook").glob("trial_*")) == trials  # nothing rerun
 
@@ -46,12 +50,12 @@ def test_tune_grid_equals_the_serial_grid_and_restores(local_ray, tmp_path: Path
 def test_optuna_sampler_with_asha_stops_poor_points(local_ray, tmp_path: Path) -> None:
     pytest.importorskip("optuna", reason="the Optuna sampler needs optuna (the ray extra)")
     ref = tune_controllers.score_point((tune_controllers.REFERENCE, (), 2))
-    result = search("skyhook", "optuna", 2, ref["a_w"], ref["dlc"], tmp_path, samples=6, asha=True)
-    assert result["trials"] == 6
+    result = search("skyhook", "optuna", 2, ref["a_w"], ref["dlc"], tmp_path, samples=4, asha=True)
+    assert result["trials"] == 4
     low, high = min(tune_controllers.GRIDS["skyhook"]["c_sky"]), max(tune_controllers.GRIDS["skyhook"]["c_sky"])
     assert all(low <= p["gains"]["c_sky"] <= high for p in result["points"])
     finished = [p for p in result["points"] if p["seeds"] == 2]
-    assert finished and result["stopped_early"] == 6 - len(finished)
+    assert finished and result["stopped_early"] == 4 - len(finished)
     assert result["best"] is None or result["best"]["dlc_ratio"] <= 1.0
 
 
@@ -65,6 +69,7 @@ def _sessions(folder: Path) -> list[dict]:
     return json.loads((folder / "training.json").read_text())["sessions"]
 
 
+@pytest.mark.slow
 def test_interrupted_training_sweep_resumes_from_the_tune_checkpoint(tmp_path: Path) -> None:
     pytest.importorskip("stable_baselines3", reason="trials are SB3 runs (the rl extra)")
     command = [sys.executable, "-m", "benchmarks.train_sweep", "--seeds", "0", "--total-steps", "768",

@@ -1,0 +1,216 @@
+"""Ray backend against serial: the full benchmark suite, the limit's solves, Ray's overheads and a
+projected scaling table.
+
+Measures, on this machine (``--workers`` CPUs for Ray, default all):
+
+* the full suite (every default policy on the 19 roads, 5 seeds, 10 s; no limit rows, no unit
+  store) serial, on a Ray started by the run (start-up and shut-down included, what a command
+  line pays) and on a Ray already running (what a job on a running cluster pays); for the default
+  split (one unit per policy) and ``--unit-roads 1`` (one per policy x road); the three must give
+  identical results, which is checked;
+* the limit's solves (``--limit-roads`` of the suite, ``--limit-seeds`` each, ``--limit-duration``
+  s roads; a fresh cache each time) serial, over local processes and as Ray tasks;
+* Ray's start-up (``ray.init`` to the first task's result) and shut-down, and its per-task
+  overhead (no-op tasks through ``run_units``, units/s);
+* a projection of units/s and of the full suite's wall time for 8, 64 and 512 CPUs from the
+  measured per-unit costs and per-task overhead, under the assumptions printed with it.
+
+Writes ``ray_speed.json`` and ``ray_speed.md`` to ``--out`` (default ``runs/ray_speed/``).
+
+    python -m benchmarks.ray_speed [--workers 2] [--limit-roads iso-C-72 bump-50mm]
+                                   [--limit-seeds 1] [--limit-duration 2] [--no-limit]
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks.execution import available_cpus, init_ray, require_ray, run_units
+from benchmarks.reporting import RUNS, markdown_table, write_atomic, write_json
+
+__all__ = ["main", "project"]
+
+
+def _noop(unit: int) -> dict[str, np.ndarray]:
+    return {"unit": np.array(unit)}
+
+
+def _timed(fn: Callable[[], Any]) -> tuple[float, Any]:
+    start = time.perf_counter()
+    value = fn()
+    return time.perf_counter() - start, value
+
+
+def _suite(unit_roads: int | None, **execution: Any) -> dict[str, Any]:
+    from benchmarks.compare_policies import BENCHMARK_OBSERVATION, DEFAULT_AGENT, policy_factories
+    from benchmarks.policy_units import run_policies
+    from controllers import registry
+    from mr_suspension_env.evaluation import ROAD_SUITE
+
+    optional = set(registry.names(optional=True))
+    policies = [name for name in policy_factories(DEFAULT_AGENT) if name not in optional]
+    roads = [case.name for case in ROAD_SUITE]
+    return run_policies(policies, roads, 5, 10.0, BENCHMARK_OBSERVATION, DEFAULT_AGENT, unit_roads=unit_roads,
+                        **execution)
+
+
+def _same(a: dict[str, Any], b: dict[str, Any]) -> bool:
+    return list(a) == list(b) and all(
+        np.array_equal(a[n].metrics[k], b[n].metrics[k]) for n in a for k in a[n].metrics)
+
+
+def _unit_costs(unit_roads: int | None) -> list[float]:
+    """Serial wall time of each unit of the full suite (one process, warm)."""
+    from benchmarks.compare_policies import BENCHMARK_OBSERVATION, DEFAULT_AGENT, policy_factories
+    from benchmarks.policy_units import evaluate_unit, policy_units
+    from controllers import registry
+    from mr_suspension_env.evaluation import ROAD_SUITE
+
+    optional = set(registry.names(optional=True))
+    policies = [name for name in policy_factories(DEFAULT_AGENT) if name not in optional]
+    units = policy_units(policies, [c.name for c in ROAD_SUITE], 5, 10.0, BENCHMARK_OBSERVATION, DEFAULT_AGENT,
+                         unit_roads)
+    return [_timed(lambda u=unit: evaluate_unit(u))[0] for unit in units]
+
+
+def project(costs: Sequence[float], task_overhead: float, startup: float, cpus: int) -> dict[str, float]:
+    """Units/s and full-suite wall time on ``cpus`` CPUs (see the assumptions in ``ASSUMPTIONS``)."""
+    costs = sorted(costs, reverse=True)
+    total = float(sum(costs))
+    compute = max(costs[0], total / cpus)          # longest unit or perfect balance
+    dispatch = len(costs) * task_overhead          # the driver submits and collects one by one
+    wall = startup + max(compute, dispatch)
+    return {"cpus": cpus, "units": len(costs), "units_per_s": len(costs) / max(compute, dispatch),
+            "ceiling_units_per_s": 1.0 / task_overhead, "wall_s": wall, "speed_up_vs_serial": total / wall}
+
+
+ASSUMPTIONS = ("each unit costs what it cost here on one core (per-unit costs measured serially); units "
+               "are independent, so a unit runs on any free CPU; the driver's per-task overhead (measured "
+               "here as the inverse of Ray's no-op task throughput) serialises dispatch, which caps units/s; "
+               "Ray's start-up is the one measured here (a cluster's job start is of the same order); no "
+               "network, memory or object-store limits; wall = start-up + max(longest unit, total / CPUs, "
+               "units x overhead)")
+
+
+def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.ray_speed", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--workers", type=int, default=available_cpus(), help="CPUs for Ray (default: all)")
+    parser.add_argument("--limit-roads", nargs="+", default=["iso-C-72", "bump-50mm"])
+    parser.add_argument("--limit-seeds", type=int, default=1)
+    parser.add_argument("--limit-duration", type=float, default=2.0, help="road length of the solves [s]")
+    parser.add_argument("--no-limit", action="store_true", help="skip the limit's solves")
+    parser.add_argument("--out", type=Path, default=RUNS / "ray_speed")
+    args = parser.parse_args(argv)
+    if args.workers < 1:
+        parser.error(f"--workers must be >= 1, got {args.workers}")
+    ray = require_ray()
+    record: dict[str, Any] = {"workers": args.workers}
+
+    # Ray's own overheads, on an empty local Ray
+    start = time.perf_counter()
+    init_ray(None, args.workers)
+    run_units(_noop, [0], backend="ray")
+    record["ray_startup_s"] = time.perf_counter() - start
+    n_noop = 2000
+    elapsed, _ = _timed(lambda: run_units(_noop, range(n_noop), backend="ray"))
+    record["ray_task_overhead_s"] = elapsed / n_noop
+    record["ray_shutdown_s"], _ = _timed(ray.shutdown)
+
+    # the full suite
+    _suite(None)  # warm this process (imports, compiled kernels, the agent's files)
+    rows = []
+    for unit_roads in (None, 1):
+        serial_s, serial = _timed(lambda: _suite(unit_roads))
+        cold_s, cold = _timed(lambda: _suite(unit_roads, backend="ray", num_cpus=args.workers))
+        init_ray(None, args.workers)
+        run_units(_noop, [0], backend="ray")  # a running Ray with started workers, as on a cluster
+        warm_s, warm = _timed(lambda: _suite(unit_roads, backend="ray"))
+        ray.shutdown()
+        if not (_same(serial, cold) and _same(serial, warm)):
+            raise RuntimeError("the Ray backend's results differ from the serial ones")
+        rows.append({"unit_roads": unit_roads, "serial_s": serial_s, "ray_started_here_s": cold_s,
+                     "ray_running_s": warm_s})
+        print(f"full suite, unit_roads={unit_roads}: serial {serial_s:.1f} s, Ray started here {cold_s:.1f} s, "
+              f"Ray running {warm_s:.1f} s")
+    record["suite"] = rows
+
+    # per-unit costs and the projection
+    costs = {"policy": _unit_costs(None), "policy_x_road": _unit_costs(1)}
+    record["unit_costs_s"] = {k: {"n": len(v), "mean": float(np.mean(v)), "max": float(np.max(v)),
+                                  "total": float(np.sum(v))} for k, v in costs.items()}
+    record["projection"] = {k: [project(v, record["ray_task_overhead_s"], record["ray_startup_s"], cpus)
+                                for cpus in (args.workers, 8, 64, 512)] for k, v in costs.items()}
+    record["assumptions"] = ASSUMPTIONS
+
+    if not args.no_limit:
+        record["limit"] = _limit(args)
+    args.out.mkdir(parents=True, exist_ok=True)
+    write_json(args.out / "ray_speed.json", record)
+    text = _report(record)
+    write_atomic(args.out / "ray_speed.md", text)
+    print(text)
+    return record
+
+
+def _limit(args: argparse.Namespace) -> dict[str, Any]:
+    """The limit's solves of ``--limit-roads`` serial, over processes and on Ray (fresh caches)."""
+    from benchmarks.limit import LimitCache, solve_limits, suite_units
+    from mr_suspension_env.evaluation import ROAD_SUITE
+
+    index = {case.name: i for i, case in enumerate(ROAD_SUITE)}
+    cases = [ROAD_SUITE[index[name]] for name in args.limit_roads]
+    units = suite_units(cases, [index[name] for name in args.limit_roads], args.limit_seeds, args.limit_duration)
+    out: dict[str, Any] = {"roads": args.limit_roads, "seeds": args.limit_seeds, "duration_s": args.limit_duration}
+    values = {}
+    for name, workers, execution in (("serial", 1, None), ("processes", args.workers, None),
+                                     ("ray", args.workers, {"backend": "ray", "num_cpus": args.workers})):
+        with tempfile.TemporaryDirectory() as folder:
+            elapsed, (solutions, figures) = _timed(
+                lambda: solve_limits(units, LimitCache(folder), workers, execution=execution))
+        out[f"{name}_s"] = elapsed
+        out["solves"] = figures["solved"]
+        values[name] = [s.value for s in solutions]
+        print(f"limit, {figures['solved']} solves: {name} {elapsed:.1f} s")
+    if not values["serial"] == values["processes"] == values["ray"]:
+        raise RuntimeError("the limit's solutions differ between backends")
+    return out
+
+
+def _report(record: dict[str, Any]) -> str:
+    lines = [f"# Ray backend vs serial ({record['workers']} CPUs)", "",
+             f"Ray start-up (init to the first task's result): {record['ray_startup_s']:.2f} s; shut-down "
+             f"{record['ray_shutdown_s']:.2f} s; per-task overhead {1e3 * record['ray_task_overhead_s']:.2f} ms "
+             f"({1 / record['ray_task_overhead_s']:.0f} no-op units/s).", "",
+             "## Full suite (19 roads x 5 seeds, every default policy, 10 s)", ""]
+    lines.append(markdown_table(
+        ["units", "serial [s]", "Ray started by the run [s]", "speed-up", "Ray already running [s]", "speed-up"],
+        [["one per policy" if r["unit_roads"] is None else "one per policy x road", f"{r['serial_s']:.1f}",
+          f"{r['ray_started_here_s']:.1f}", f"{r['serial_s'] / r['ray_started_here_s']:.2f} x",
+          f"{r['ray_running_s']:.1f}", f"{r['serial_s'] / r['ray_running_s']:.2f} x"] for r in record["suite"]]))
+    if "limit" in record:
+        lim = record["limit"]
+        lines += ["", f"## The limit's solves ({lim['solves']} solves, {lim['duration_s']:g} s roads)", "",
+                  markdown_table(["serial [s]", "local processes [s]", "Ray [s]", "Ray speed-up"],
+                                 [[f"{lim['serial_s']:.1f}", f"{lim['processes_s']:.1f}", f"{lim['ray_s']:.1f}",
+                                   f"{lim['serial_s'] / lim['ray_s']:.2f} x"]])]
+    lines += ["", "## Projected scaling", "", f"Assumptions: {record['assumptions']}.", ""]
+    rows = []
+    for split, projections in record["projection"].items():
+        cost = record["unit_costs_s"][split]
+        for p in projections:
+            rows.append([split.replace("_", " "), f"{cost['n']} units, mean {cost['mean']:.2f} s, max {cost['max']:.2f} s",
+                         p["cpus"], f"{p['units_per_s']:.1f}", f"{p['wall_s']:.1f}", f"{p['speed_up_vs_serial']:.1f} x"])
+    lines.append(markdown_table(["unit", "measured cost", "CPUs", "units/s", "full suite [s]", "vs serial"], rows))
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    main()
