@@ -19,7 +19,8 @@ from controllers.sb3_agent import AGENT_FILES, SB3AgentPolicy
 from mr_suspension_env.evaluation import ROAD_CASES, evaluate_policy_on_suite
 from mr_suspension_env.simulation import DEFAULT_OBSERVATION
 
-__all__ = ["HELD_OUT_CASES", "evaluate_agent", "held_out_comparison", "agent_env_kwargs"]
+__all__ = ["HELD_OUT_CASES", "evaluate_agent", "held_out_comparison", "agent_env_kwargs",
+           "reference_a_w", "plot_learning_curve"]
 
 #: Held-out comparison: ISO 8608 class C cases of the evaluation suite.
 HELD_OUT_CASES = ("iso-C-36", "iso-C-72", "iso-C-108")
@@ -63,9 +64,9 @@ def evaluate_agent(agent_dir: Path, policies: Sequence[str] = ("passive-0A",), n
 
 
 def held_out_comparison(agent_dir: Path, n_seeds: int = 10, classical: bool = True) -> tuple[str, dict[str, Any]]:
-    """Markdown table (and the numbers) of the agent against passive 0 A and, if ``classical``,
-    every classical law of the registry (``registry.CLASSICAL``, default gains)."""
-    policies = ("passive-0A", *(registry.CLASSICAL if classical else ()))
+    """Markdown table (and the numbers) of the agent against passive 0 A and tuned skyhook and, if
+    ``classical``, every classical law of the registry (``registry.CLASSICAL``, default gains)."""
+    policies = ("passive-0A", *(registry.CLASSICAL if classical else ("skyhook",)))
     results = evaluate_agent(agent_dir, policies, n_seeds=n_seeds)
     header = ["policy", *(f"a_w {c}" for c in HELD_OUT_CASES), "a_w mean",
               *(f"DLC {c}" for c in HELD_OUT_CASES), "DLC mean"]
@@ -81,3 +82,59 @@ def held_out_comparison(agent_dir: Path, n_seeds: int = 10, classical: bool = Tr
             "DLC = sigma(dynamic tire load) / static load. Controllers with their default gains, "
             "observing the default signals plus tire_deflection; the agent with its training env options.\n")
     return markdown_table(header, rows) + note, results
+
+
+def reference_a_w(num_envs: int, seed: int, env_kwargs: Mapping[str, Any],
+                  policies: Sequence[str] = ("passive-0A", "skyhook")) -> dict[str, float]:
+    """Mean a_w [m/s^2] of registry ``policies`` (default gains) over one episode on the
+    trainer's held-out evaluation roads (``training_roads(num_envs)`` reset with ``seed``, as
+    the evaluation env is): the lines a learning curve is read against. Only the episode
+    options of ``env_kwargs`` are kept (the laws act with the current and their own signals)."""
+    import numpy as np
+
+    from benchmarks.sb3_vec_env import training_roads
+    from mr_suspension_env.vector_env import MRQuarterCarVectorEnv
+
+    episode = {k: v for k, v in env_kwargs.items() if k in ("duration", "sim_dt", "control_dt", "params", "damper")}
+    out = {}
+    for name in policies:
+        env = MRQuarterCarVectorEnv(num_envs, road=training_roads(num_envs), autoreset_mode="SameStep",
+                                    observation=(*DEFAULT_OBSERVATION, "tire_deflection"), **episode)
+        law = registry.factory(name)(env)
+        obs, _ = env.reset(seed=seed)
+        for _ in range(env.max_steps):
+            obs, _, _, _, info = env.step(law.predict(obs)[0])
+        out[name] = float(np.mean(info["final_info"]["episode_metrics"]["body_acc_wk_rms"]))
+    return out
+
+
+def plot_learning_curve(path: Path, evaluations: Mapping[str, Any], reference: Mapping[str, float],
+                        title: str) -> bool:
+    """PNG of the held-out a_w against env steps, with the ``reference`` laws as lines; False
+    (nothing written) without matplotlib or a_w history."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return False
+    a_w = evaluations.get("a_w") if evaluations else None
+    if not a_w:
+        return False
+    import numpy as np
+
+    steps = np.array(evaluations["timesteps"][-len(a_w):], dtype=float)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(steps, [np.mean(r) for r in a_w], "o-", label="agent (held-out, deterministic)")
+    for (name, value), style in zip(reference.items(), ("k--", "r:", "g-.")):
+        ax.axhline(value, color=style[0], linestyle=style[1:], label=name)
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("mean a_w [m/s^2]")
+    ax.set_title(title)
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return True

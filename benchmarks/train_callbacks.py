@@ -69,9 +69,13 @@ def atomic_save(save: Callable[[str], Any], path: Path) -> None:
 def _history(evaluation: EvalCallback | None) -> dict[str, list[Any]] | None:
     if evaluation is None or not evaluation.evaluations_timesteps:
         return None
-    return {"timesteps": [int(t) for t in evaluation.evaluations_timesteps],
-            "results": [[float(x) for x in r] for r in evaluation.evaluations_results],
-            "ep_lengths": [[int(x) for x in r] for r in evaluation.evaluations_length]}
+    history = {"timesteps": [int(t) for t in evaluation.evaluations_timesteps],
+               "results": [[float(x) for x in r] for r in evaluation.evaluations_results],
+               "ep_lengths": [[int(x) for x in r] for r in evaluation.evaluations_length]}
+    a_w = getattr(evaluation, "evaluations_a_w", None)
+    if a_w:
+        history["a_w"] = [[float(x) for x in r] for r in a_w]
+    return history
 
 
 def save_checkpoint(model: BaseAlgorithm, folder: Path, state: RunState,
@@ -111,17 +115,28 @@ def list_checkpoints(folder: Path) -> list[Path]:
 
 class HeldOutEvalCallback(EvalCallback):
     """``EvalCallback`` every ``every`` env steps on the roads of ``seed`` (re-seeded each time);
-    a new run is also evaluated at its first step (a warm start is a candidate too)."""
+    a new run is also evaluated at its first step (a warm start is a candidate too). Besides the
+    returns it records each held-out episode's a_w (``evaluations_a_w``), the benchmark's metric."""
 
     def __init__(self, every: int, seed: int, state: RunState, **kwargs: Any) -> None:
         super().__init__(eval_freq=1, **kwargs)
         self.every, self.seed, self.state, self.done_index = every, seed, state, -1
+        self.evaluations_a_w: list[list[float]] = []
+        self._episode_a_w: list[float] = []
         if state.best:
             self.best_mean_reward = float(state.best["mean_reward"])
         if state.evaluations:
             self.evaluations_timesteps = list(state.evaluations["timesteps"])
             self.evaluations_results = [list(r) for r in state.evaluations["results"]]
             self.evaluations_length = [list(r) for r in state.evaluations["ep_lengths"]]
+            self.evaluations_a_w = [list(r) for r in state.evaluations.get("a_w", [])]
+
+    def _log_success_callback(self, locals_: dict[str, Any], globals_: dict[str, Any]) -> None:
+        super()._log_success_callback(locals_, globals_)
+        if locals_["done"]:
+            metrics = locals_["info"].get("episode_metrics") or {}
+            if "body_acc_wk_rms" in metrics:
+                self._episode_a_w.append(float(metrics["body_acc_wk_rms"]))
 
     def _init_callback(self) -> None:
         super()._init_callback()
@@ -134,7 +149,9 @@ class HeldOutEvalCallback(EvalCallback):
         self.done_index = index
         self.eval_env.seed(self.seed)
         best = self.best_mean_reward
+        self._episode_a_w = []
         keep_going = super()._on_step()
+        self.evaluations_a_w.append(self._episode_a_w[: self.n_eval_episodes])
         if self.best_mean_reward > best and self.best_model_save_path is not None:
             vecnormalize = self.model.get_vec_normalize_env()
             if vecnormalize is not None:

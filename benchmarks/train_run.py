@@ -110,7 +110,18 @@ def _report(out: Path, record: dict[str, Any]) -> None:
     if evaluations:
         lines += ["## Held-out evaluations (training distribution, training-evaluation seeds)", "",
                   "| env steps | mean episode reward |", "|---|---|"]
-        lines += [f"| {t:,} | {np.mean(r):.1f} |" for t, r in zip(evaluations["timesteps"], evaluations["results"])]
+        a_w = evaluations.get("a_w") or []
+        a_w = [None] * (len(evaluations["timesteps"]) - len(a_w)) + list(a_w)
+        if any(a_w):
+            reference = record.get("reference_a_w") or {}
+            lines[-2:] = ["| env steps | mean episode reward | mean a_w [m/s^2] |", "|---|---|---|"]
+            lines += [f"| {t:,} | {np.mean(r):.1f} | {np.mean(a) if a else float('nan'):.4f} |"
+                      for t, r, a in zip(evaluations["timesteps"], evaluations["results"], a_w)]
+            lines += ["", "Same roads and seeds, one episode each: "
+                      + ", ".join(f"{name} a_w {value:.4f}" for name, value in reference.items())
+                      + ". Learning curve: `learning_curve.png`."]
+        else:
+            lines += [f"| {t:,} | {np.mean(r):.1f} |" for t, r in zip(evaluations["timesteps"], evaluations["results"])]
         lines.append("")
     if record.get("held_out_table"):
         lines += ["## Check on held-out ISO class C roads (benchmark evaluation seeds)", "", record["held_out_table"]]
@@ -138,7 +149,7 @@ def run(config: TrainingConfig | None, out: Path, options: RunOptions, *, resume
     """Train ``config`` into ``out`` (or, with ``resume``, continue the run saved there, with
     ``total_steps`` if given; without a checkpoint, start ``fallback()``). Returns the exit
     status: 0 done (finished or stopped at the time limit), 130 interrupted."""
-    from benchmarks.held_out import held_out_comparison
+    from benchmarks.held_out import held_out_comparison, plot_learning_curve, reference_a_w
     from benchmarks.train_models import sb3_throughput
 
     out.mkdir(parents=True, exist_ok=True)
@@ -247,6 +258,12 @@ def run(config: TrainingConfig | None, out: Path, options: RunOptions, *, resume
         "evaluations": state.evaluations, "throughput": throughput,
         "held_out_table": held_out_table, "held_out": held_out,
     }
+    if state.evaluations and state.evaluations.get("a_w"):
+        record["reference_a_w"] = previous.get("reference_a_w") or reference_a_w(
+            config.eval_envs, config.evaluation_seed(), config.env_kwargs)
+        plot_learning_curve(out / "learning_curve.png", state.evaluations, record["reference_a_w"],
+                            f"{config.algo.upper()} from scratch" if config.warm_start is None
+                            else f"{config.algo.upper()} warm-started ({config.warm_start.controller})")
     _report(out, record)
     env.close()
     eval_env.close()

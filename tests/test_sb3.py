@@ -456,8 +456,13 @@ def test_smoke_run_saves_reloads_and_evaluates_an_agent(tmp_path: Path):
     assert train_agent.main([*args, "--out", str(tmp_path)]) == 0
     record = json.loads((tmp_path / "training.json").read_text())
     assert record["status"] == "finished" and record["timesteps"] >= 2000 and record["warm_start"] is None
-    assert set(record["held_out"]) == {"passive-0A", "SB3 agent"}
+    assert set(record["held_out"]) == {"passive-0A", "skyhook", "SB3 agent"}
     assert all(math.isfinite(v) for v in record["held_out"]["SB3 agent"]["a_w"])
+    # the held-out a_w per evaluation (one per evaluation episode) and its curve
+    a_w = record["evaluations"]["a_w"]
+    assert len(a_w) == len(record["evaluations"]["timesteps"]) and all(len(r) == 2 for r in a_w)
+    assert set(record["reference_a_w"]) == {"passive-0A", "skyhook"}
+    assert (tmp_path / "learning_curve.png").stat().st_size > 0
     result = evaluate_policy_on_suite(lambda env: SB3AgentPolicy(env, path=tmp_path), name="agent",
                                       cases=[ROAD_CASES["iso-C-72"]], n_seeds=2, env_kwargs={"duration": 1.0})
     assert np.all(np.isfinite(result.metrics["body_acc_wk_rms"]))
