@@ -2,7 +2,7 @@
 
 Every policy drives the same road realisations (one evaluation seed per road and seed index,
 disjoint from the tuning and training seeds); each (policy, road) is run for several seeds and
-reported as the mean with a 95 % Student-t confidence interval. All runs of a policy go through
+reported as the mean with a 95 % Student-t confidence interval. All runs of a unit go through
 one native vector env. Outputs, written atomically to ``--out`` (default ``runs/compare/``,
 untracked; ``--update-reference`` writes the committed reference ``results/compare/`` instead,
 with the default options only): ``table.md`` (also printed), ``results.csv`` (every metric, mean and CI per policy and road),
@@ -18,9 +18,16 @@ in ``table.md``) join with ``--limit on`` (solves what the cache ``--limit-cache
 (``--limit auto``), whenever every solve is already cached; ``--update-reference`` includes
 them unless ``--limit off``.
 
+The independent units (a policy on a block of ``--unit-roads`` roads with all its seeds; a limit
+solve) run through ``benchmarks.execution.run_units``: here one by one (``--backend serial``, the
+default) or as Ray tasks (``--backend ray``: on the cluster at ``--ray-address``, else on a Ray
+started here with ``--workers`` CPUs). Either backend writes the same files. Finished units are
+kept in ``<out>/units/``, so an interrupted run resumes where it stopped.
+
     mr-compare-policies [--quick] [--roads iso-C-72 bump-50mm] [--policies skyhook passive-0A]
                         [--seeds 5] [--duration 10] [--out runs/compare | --update-reference]
                         [--limit {auto,on,off}] [--limit-cache runs/limit-cache] [--workers 2]
+                        [--backend {serial,ray}] [--ray-address HOST:PORT] [--unit-roads N]
 """
 
 from __future__ import annotations

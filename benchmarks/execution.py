@@ -178,7 +178,8 @@ def run_units(fn: Callable[[U], R], units: Sequence[U], *, backend: str = "seria
     results: list[Any] = [None] * len(units)
     pending = []
     early = [i for i in dict.fromkeys(first) if 0 <= i < len(units)]
-    for i in [*early, *(i for i in range(len(units)) if i not in set(early))]:
+    rest = set(range(len(units))) - set(early)
+    for i in [*early, *sorted(rest)]:
         stored = store.load(keys[i]) if store is not None else None
         if stored is None:
             pending.append(i)

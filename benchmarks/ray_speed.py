@@ -18,7 +18,7 @@ Measures, on this machine (``--workers`` CPUs for Ray, default all):
 Writes ``ray_speed.json`` and ``ray_speed.md`` to ``--out`` (default ``runs/ray_speed/``).
 
     python -m benchmarks.ray_speed [--workers 2] [--limit-roads iso-C-72 bump-50mm]
-                                   [--limit-seeds 1] [--limit-duration 2] [--no-limit]
+                                   [--limit-seeds 2] [--limit-duration 2] [--no-limit]
 """
 
 from __future__ import annotations
@@ -66,10 +66,19 @@ def _same(a: dict[str, Any], b: dict[str, Any]) -> bool:
         np.array_equal(a[n].metrics[k], b[n].metrics[k]) for n in a for k in a[n].metrics)
 
 
+def _unit_seconds(unit: Any) -> dict[str, np.ndarray]:
+    """The wall time of one benchmark unit, measured where it runs."""
+    from benchmarks.policy_units import evaluate_unit
+
+    seconds, _ = _timed(lambda: evaluate_unit(unit))
+    return {"seconds": np.array(seconds)}
+
+
 def _unit_costs(unit_roads: int | None) -> list[float]:
-    """Serial wall time of each unit of the full suite (one process, warm)."""
+    """The wall time of each unit of the full suite on a Ray worker (one thread, as every Ray
+    task runs), one unit at a time on a one-CPU Ray so that the units do not compete."""
     from benchmarks.compare_policies import BENCHMARK_OBSERVATION, DEFAULT_AGENT, policy_factories
-    from benchmarks.policy_units import evaluate_unit, policy_units
+    from benchmarks.policy_units import policy_units
     from controllers import registry
     from mr_suspension_env.evaluation import ROAD_SUITE
 
@@ -77,7 +86,8 @@ def _unit_costs(unit_roads: int | None) -> list[float]:
     policies = [name for name in policy_factories(DEFAULT_AGENT) if name not in optional]
     units = policy_units(policies, [c.name for c in ROAD_SUITE], 5, 10.0, BENCHMARK_OBSERVATION, DEFAULT_AGENT,
                          unit_roads)
-    return [_timed(lambda u=unit: evaluate_unit(u))[0] for unit in units]
+    run_units(_unit_seconds, units[:1], backend="ray", num_cpus=1)  # the worker's imports and compiles
+    return [float(r["seconds"]) for r in run_units(_unit_seconds, units, backend="ray", num_cpus=1)]
 
 
 def project(costs: Sequence[float], task_overhead: float, startup: float, cpus: int) -> dict[str, float]:
@@ -91,7 +101,7 @@ def project(costs: Sequence[float], task_overhead: float, startup: float, cpus: 
             "ceiling_units_per_s": 1.0 / task_overhead, "wall_s": wall, "speed_up_vs_serial": total / wall}
 
 
-ASSUMPTIONS = ("each unit costs what it cost here on one core (per-unit costs measured serially); units "
+ASSUMPTIONS = ("each unit costs what it cost here on a one-thread Ray worker, one unit at a time; units "
                "are independent, so a unit runs on any free CPU; the driver's per-task overhead (measured "
                "here as the inverse of Ray's no-op task throughput) serialises dispatch, which caps units/s; "
                "Ray's start-up is the one measured here (a cluster's job start is of the same order); no "
@@ -104,7 +114,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--workers", type=int, default=available_cpus(), help="CPUs for Ray (default: all)")
     parser.add_argument("--limit-roads", nargs="+", default=["iso-C-72", "bump-50mm"])
-    parser.add_argument("--limit-seeds", type=int, default=1)
+    parser.add_argument("--limit-seeds", type=int, default=2)
     parser.add_argument("--limit-duration", type=float, default=2.0, help="road length of the solves [s]")
     parser.add_argument("--no-limit", action="store_true", help="skip the limit's solves")
     parser.add_argument("--out", type=Path, default=RUNS / "ray_speed")
@@ -138,6 +148,16 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             raise RuntimeError("the Ray backend's results differ from the serial ones")
         rows.append({"unit_roads": unit_roads, "serial_s": serial_s, "ray_started_here_s": cold_s,
                      "ray_running_s": warm_s})
+    # Ray's tasks run with one thread (OMP_NUM_THREADS=1): the serial run with torch held to one
+    # thread too, since the SB3 agent's network is the one multithreaded part
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    record["serial_torch_one_thread_s"], _ = _timed(lambda: _suite(None))
+    torch.set_num_threads(threads)
+    record["torch_default_threads"] = threads
+    print(f"full suite, serial with torch on one thread: {record['serial_torch_one_thread_s']:.1f} s")
         print(f"full suite, unit_roads={unit_roads}: serial {serial_s:.1f} s, Ray started here {cold_s:.1f} s, "
               f"Ray running {warm_s:.1f} s")
     record["suite"] = rows
@@ -195,6 +215,8 @@ def _report(record: dict[str, Any]) -> str:
         [["one per policy" if r["unit_roads"] is None else "one per policy x road", f"{r['serial_s']:.1f}",
           f"{r['ray_started_here_s']:.1f}", f"{r['serial_s'] / r['ray_started_here_s']:.2f} x",
           f"{r['ray_running_s']:.1f}", f"{r['serial_s'] / r['ray_running_s']:.2f} x"] for r in record["suite"]]))
+    lines += ["", f"Serial with torch on one thread (Ray's tasks run with one; torch's default here is "
+                  f"{record['torch_default_threads']}): {record['serial_torch_one_thread_s']:.1f} s."]
     if "limit" in record:
         lim = record["limit"]
         lines += ["", f"## The limit's solves ({lim['solves']} solves, {lim['duration_s']:g} s roads)", "",
