@@ -148,6 +148,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             raise RuntimeError("the Ray backend's results differ from the serial ones")
         rows.append({"unit_roads": unit_roads, "serial_s": serial_s, "ray_started_here_s": cold_s,
                      "ray_running_s": warm_s})
+        print(f"full suite, unit_roads={unit_roads}: serial {serial_s:.1f} s, Ray started here {cold_s:.1f} s, "
+              f"Ray running {warm_s:.1f} s")
+    record["suite"] = rows
     # Ray's tasks run with one thread (OMP_NUM_THREADS=1): the serial run with torch held to one
     # thread too, since the SB3 agent's network is the one multithreaded part
     import torch
@@ -158,9 +161,6 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     torch.set_num_threads(threads)
     record["torch_default_threads"] = threads
     print(f"full suite, serial with torch on one thread: {record['serial_torch_one_thread_s']:.1f} s")
-        print(f"full suite, unit_roads={unit_roads}: serial {serial_s:.1f} s, Ray started here {cold_s:.1f} s, "
-              f"Ray running {warm_s:.1f} s")
-    record["suite"] = rows
 
     # per-unit costs and the projection
     costs = {"policy": _unit_costs(None), "policy_x_road": _unit_costs(1)}

@@ -9,7 +9,7 @@ the sweep's state in ``<out>/tune/``: ``--resume`` restores an interrupted sweep
 are not rerun and an unfinished one continues from its last checkpoint (copied back into its
 folder when it restarts elsewhere). ASHA (``--asha``) stops poor trials after a chunk.
 
-    python -m benchmarks.train_sweep --seeds 0 1 2 --grid learning_rate=3e-4,1e-3 \\
+    mr-train-sweep --seeds 0 1 2 --grid learning_rate=3e-4,1e-3 \\
         [--chunks 4] [--total-steps N] [--out runs/sweep] [--resume] [--asha] \\
         [--ray-address HOST:PORT] [--workers N] -- [mr-train-agent options, e.g. --algo ppo]
 """
@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
+import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -26,7 +27,7 @@ from typing import Any
 from benchmarks.execution import init_ray, require_ray
 from benchmarks.reporting import RUNS, markdown_table, write_atomic, write_json
 
-__all__ = ["parse_grid", "trial_name", "trial", "sweep", "main"]
+__all__ = ["parse_grid", "trial_name", "trial", "sweep", "cli", "main"]
 
 #: The metric every trial reports: the mean reward of its last held-out evaluation.
 METRIC = "eval_reward"
@@ -141,8 +142,14 @@ def sweep(grid: Mapping[str, Sequence[Any]], seeds: Sequence[int], base: Sequenc
     return sorted(rows, key=lambda row: row["trial"])
 
 
-def main(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.train_sweep", description=__doc__,
+def main(argv: Sequence[str] | None = None) -> None:
+    """The ``mr-train-sweep`` command (see the module docstring)."""
+    cli(argv)
+
+
+def cli(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
+    """Parse ``argv`` (``--`` then mr-train-agent options), run the sweep, write sweep.json/.md."""
+    parser = argparse.ArgumentParser(prog="mr-train-sweep", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="run seeds (default 0)")
     parser.add_argument("--grid", nargs="*", default=[], metavar="NAME=V1,V2",
@@ -154,10 +161,7 @@ def main(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
     parser.add_argument("--resume", action="store_true", help="restore an interrupted sweep from <out>/tune/")
     parser.add_argument("--ray-address", default=None, metavar="HOST:PORT", help="join this Ray cluster")
     parser.add_argument("--workers", type=int, default=None, help="CPUs of a Ray started here (default: all)")
-    argv = list(argv) if argv is not None else None
-    import sys
-
-    raw = sys.argv[1:] if argv is None else argv
+    raw = sys.argv[1:] if argv is None else list(argv)
     base = raw[raw.index("--") + 1:] if "--" in raw else []
     args = parser.parse_args(raw[:raw.index("--")] if "--" in raw else raw)
     if args.ray_address is not None and args.workers is not None:
