@@ -17,8 +17,8 @@ The bound is unconstrained (no DLC or stroke limit): the pure comfort limit of t
 
 Solutions are cached on disk (default ``runs/limit-cache/``, untracked), one file per content
 key: the road and its samples, the seed, the plant, the damper, the objective, the duration,
-the time steps, the horizon handling, the warm start, the solver settings, the optimiser's
-source and the CasADi version. A rerun only reads the cache. The solves of a run are
+the time steps, the horizon handling, the warm start, the solver settings, the problem's
+version (``FORMULATION``) and the CasADi version. A rerun only reads the cache. The solves of a run are
 independent units, mapped over worker processes by ``map_units``.
 """
 
@@ -57,6 +57,10 @@ LIMIT_ROWS: Mapping[str, str] = {"limit-wk": "body_acc_wk_rms", "limit-rms": "bo
 DEFAULT_CACHE = RUNS / "limit-cache"
 #: The env's replay of a cached sequence must give the optimiser's objective to this (relative).
 replay_tolerance = 1e-6
+#: The version of the problem ``optimal_currents`` solves, in every cache key: change it when the
+#: transcription, the objective or the solver's defaults change (edits that leave the problem as
+#: it is, e.g. renames, keep the cache). A change of the env's physics shows as a failed replay.
+FORMULATION = "optimal_currents 1: multiple shooting of the env's RK4 model, IPOPT, skyhook warm start"
 
 
 @dataclass(frozen=True)
@@ -117,15 +121,10 @@ class LimitUnit:
             "window": repr(self.window), "overlap": repr(self.overlap),
             "warm_start": f"skyhook c_sky={DEFAULT_SKYHOOK_C_SKY!r}",
             "solver_options": sorted((name, repr(value)) for name, value in options.items()),
-            "optimiser": _source_digest(optimal.__file__),
+            "formulation": FORMULATION,
             "casadi": ca.__version__,
         }
         return hashlib.sha256(json.dumps(ingredients, sort_keys=True).encode()).hexdigest()[:32]
-
-
-@functools.lru_cache(maxsize=None)
-def _source_digest(path: str) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ from scipy import stats
 
 pytest.importorskip("casadi", reason='the limit needs CasADi: pip install "mr-suspension-env[optimal]"')
 
-from benchmarks import compare_policies  # noqa: E402
+from benchmarks import compare_policies, limit  # noqa: E402
 from benchmarks.gap_report import GAP_METRICS, gap_rows, road_knowledge, shares  # noqa: E402
 from benchmarks.limit import (LIMIT_ROWS, LimitCache, LimitUnit, benchmark_limit, gap_shares,  # noqa: E402
                               map_units, solve_limits, solve_unit, suite_units)
@@ -28,9 +28,9 @@ SOLVER_TOL = 1e-7   # relative slack on objectives compared with a solver's opti
 BASE = LimitUnit(ISO8608("C", speed=20.0), 3, "body_acc_rms", 1.0)
 
 
-def test_the_cache_key_changes_with_each_ingredient() -> None:
-    """Road, seed, objective, duration, both time steps, plant, damper, horizon handling and
-    solver settings each give another key; the same unit gives the same key."""
+def test_the_cache_key_changes_with_each_ingredient(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Road, seed, objective, duration, both time steps, plant, damper, horizon handling,
+    solver settings and the problem's version each give another key; the same unit the same."""
     variants = {
         "road": replace(BASE, road=ISO8608("D", speed=20.0)),
         "speed": replace(BASE, road=ISO8608("C", speed=25.0)),
@@ -46,8 +46,11 @@ def test_the_cache_key_changes_with_each_ingredient() -> None:
         "solver": replace(BASE, solver_options=(("ipopt.tol", 1e-8),)),
     }
     keys = {name: unit.key() for name, unit in variants.items()}
-    assert BASE.key() == LimitUnit(ISO8608("C", speed=20.0), 3, "body_acc_rms", 1.0).key()
-    assert len(set(keys.values()) | {BASE.key()}) == len(keys) + 1, keys
+    base = BASE.key()
+    assert base == LimitUnit(ISO8608("C", speed=20.0), 3, "body_acc_rms", 1.0).key()
+    monkeypatch.setattr(limit, "FORMULATION", limit.FORMULATION + " (changed)")
+    keys["formulation"] = BASE.key()
+    assert len(set(keys.values()) | {base}) == len(keys) + 1, keys
 
 
 def test_a_deterministic_road_is_one_realisation() -> None:
