@@ -86,8 +86,13 @@ def _unit_costs(unit_roads: int | None) -> list[float]:
     policies = [name for name in policy_factories(DEFAULT_AGENT) if name not in optional]
     units = policy_units(policies, [c.name for c in ROAD_SUITE], 5, 10.0, BENCHMARK_OBSERVATION, DEFAULT_AGENT,
                          unit_roads)
-    run_units(_unit_seconds, units[:1], backend="ray", num_cpus=1)  # the worker's imports and compiles
-    return [float(r["seconds"]) for r in run_units(_unit_seconds, units, backend="ray", num_cpus=1)]
+    ray = require_ray()
+    init_ray(None, 1)
+    try:
+        run_units(_unit_seconds, units[:1], backend="ray")  # the worker's imports and compiles
+        return [float(r["seconds"]) for r in run_units(_unit_seconds, units, backend="ray")]
+    finally:
+        ray.shutdown()
 
 
 def project(costs: Sequence[float], task_overhead: float, startup: float, cpus: int) -> dict[str, float]:
