@@ -172,7 +172,8 @@ def test_the_limit_beats_every_feedback_policy_on_the_quick_suite(tmp_path: Path
             assert np.all(bound <= value * (1.0 + SOLVER_TOL)), (row, name, bound, value)
     payload = json.loads((tmp_path / "a" / "results.json").read_text())
     assert payload["limit"]["replay_max_relative_error"] <= 1e-6 and not payload["limit"]["unsuccessful"]
-    assert payload["limit"]["solved"] == 6     # 2 ISO seeds + 1 bump, x 2 objectives
+    run = json.loads((tmp_path / "a" / "limit_run.json").read_text())
+    assert run["solved"] == 6     # 2 ISO seeds + 1 bump, x 2 objectives
     table = (tmp_path / "a" / "table.md").read_text()
     assert "Share of the passive-0A-to-limit improvement" in table and "non-causal" in table
     assert (tmp_path / "a" / "share_of_gap.png").is_file() and (tmp_path / "a" / "share_of_gap.csv").is_file()
@@ -180,8 +181,8 @@ def test_the_limit_beats_every_feedback_policy_on_the_quick_suite(tmp_path: Path
     again = compare_policies.cli(["--quick", "--duration", "1.2", "--policies", "passive-0A",
                                   "--limit-cache", str(tmp_path / "cache"), "--no-progress",
                                   "--out", str(tmp_path / "b")])            # --limit auto, warm cache
-    rerun = json.loads((tmp_path / "b" / "results.json").read_text())
-    assert rerun["limit"]["solved"] == 0 and rerun["limit"]["cache_hits"] == 6
+    rerun = json.loads((tmp_path / "b" / "limit_run.json").read_text())
+    assert rerun["solved"] == 0 and rerun["cache_hits"] == 6
     for row in LIMIT_ROWS:
         assert all(map(operator.eq, (again[row].metrics[m].tolist() for m in GAP_METRICS),
                        (results[row].metrics[m].tolist() for m in GAP_METRICS)))
