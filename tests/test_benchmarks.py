@@ -23,7 +23,8 @@ PACKAGE_SCRIPTS = ("compare_policies", "paper_figures", "tune_controllers", "tra
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
     out = tmp_path_factory.mktemp("compare")
-    results = compare_policies.cli(["--quick", "--out", str(out), "--no-progress"])
+    # --limit off: with the default auto a warm runs/limit-cache/ in the working directory adds rows
+    results = compare_policies.cli(["--quick", "--out", str(out), "--no-progress", "--limit", "off"])
     return out, results
 
 
@@ -53,7 +54,7 @@ def test_quick_run_writes_consistent_files(quick_run) -> None:
 
 def test_same_arguments_reproduce_the_same_numbers(quick_run, tmp_path: Path) -> None:
     out, _ = quick_run
-    compare_policies.cli(["--quick", "--out", str(tmp_path), "--no-progress"])
+    compare_policies.cli(["--quick", "--out", str(tmp_path), "--no-progress", "--limit", "off"])
     first = json.loads((out / "results.json").read_text())["policies"]
     second = json.loads((tmp_path / "results.json").read_text())["policies"]
     assert first == second
