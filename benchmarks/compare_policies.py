@@ -62,22 +62,35 @@ from .reporting import (RUNS, add_output_arguments, markdown_table, output_folde
 #: signals up by name, so a superset is fine).
 BENCHMARK_OBSERVATION = ("deflection", "deflection_rate", "body_vel", "body_acc", "wheel_vel",
                          "current", "tire_deflection")
-DEFAULT_AGENT = Path(__file__).resolve().parent.parent / "agents" / "sac_default"
+AGENTS_FOLDER = Path(__file__).resolve().parent.parent / "agents"
+#: The shipped SB3 agents: each joins the benchmark as a policy named after its folder
+#: (``td3_default`` -> ``td3-default``) when its files exist and stable-baselines3 is installed.
+DEFAULT_AGENT: tuple[Path, ...] = tuple(AGENTS_FOLDER / name for name in
+                                        ("td3_default", "td3_preview", "sac_warm_skyhook"))
 REFERENCE = "passive-0A"
 #: Solve figures that describe the run rather than the results: written apart from results.json.
 LIMIT_RUN_FIGURES = ("cache_hits", "solved", "workers", "wall_time_s", "solve_time_s")
 TABLE_METRICS = ("body_acc_wk_rms", "body_acc_rms", "vdv", "dlc", "deflection_rms", "current_mean")
 
 
-def policy_factories(agent: Path | None = DEFAULT_AGENT) -> dict[str, Callable[[Any], Any]]:
+def agent_folders(agent: Path | Sequence[Path] | None) -> dict[str, Path]:
+    """name -> folder of the SB3 agents among ``agent`` (one folder or several) whose files exist
+    (none without stable-baselines3); the name is the folder's, ``_`` as ``-``."""
+    folders = [] if agent is None else [agent] if isinstance(agent, (str, Path)) else list(agent)
+    if not _have_sb3():
+        return {}
+    return {Path(f).name.replace("_", "-"): Path(f) for f in folders if (Path(f) / "model.zip").exists()}
+
+
+def policy_factories(agent: Path | Sequence[Path] | None = DEFAULT_AGENT) -> dict[str, Callable[[Any], Any]]:
     """name -> factory(env) of every policy of the benchmark: every controller of
-    ``controllers.registry`` with its default gains, and the SB3 agent if its files exist."""
+    ``controllers.registry`` with its default gains, and the SB3 agents (``agent_folders``)."""
     import controllers as c
 
     factories: dict[str, Callable[[Any], Any]] = {name: spec.factory()
                                                   for name, spec in c.registry.REGISTRY.items()}
-    if agent is not None and (Path(agent) / "model.zip").exists() and _have_sb3():
-        factories["sac-agent"] = lambda env: c.SB3AgentPolicy(env, path=Path(agent))
+    for name, folder in agent_folders(agent).items():
+        factories[name] = lambda env, folder=folder: c.SB3AgentPolicy(env, path=folder)
     return factories
 
 
@@ -89,7 +102,8 @@ def _have_sb3() -> bool:
 
 
 def run(policies: Sequence[str], roads: Sequence[str], n_seeds: int, duration: float,
-        progress: bool = True, agent: Path | None = DEFAULT_AGENT, *, unit_roads: int | None = None,
+        progress: bool = True, agent: Path | Sequence[Path] | None = DEFAULT_AGENT, *,
+        unit_roads: int | None = None,
         units_folder: Path | None = None, **execution: Any) -> dict[str, EvaluationResult]:
     """Evaluate ``policies`` on ``roads`` (names of ROAD_SUITE); results by policy. The policy x
     road-block units run through ``benchmarks.execution.run_units`` (``execution``: its backend
@@ -275,7 +289,8 @@ def cli(argv: Sequence[str] | None = None) -> dict[str, EvaluationResult]:
     parser.add_argument("--seeds", type=int, default=None, help="seeds per road (default 5, quick 2)")
     parser.add_argument("--duration", type=float, default=10.0, help="episode length [s] (default 10)")
     add_output_arguments(parser, "compare")
-    parser.add_argument("--agent", type=Path, default=DEFAULT_AGENT, help="folder of the SB3 agent")
+    parser.add_argument("--agent", type=Path, nargs="+", default=list(DEFAULT_AGENT),
+                        help="folders of SB3 agents (default: the shipped ones in agents/)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_limit_arguments(parser)
     add_execution_arguments(parser, workers=False)  # --workers is the limit's: CPUs of a local run
@@ -295,9 +310,10 @@ def cli(argv: Sequence[str] | None = None) -> dict[str, EvaluationResult]:
 
     optional = set(registry.names(optional=True))  # run only when named (MPC: slow)
     all_policies = [name for name in policy_factories(args.agent) if name not in optional]
-    if args.update_reference and "sac-agent" not in all_policies:
-        raise SystemExit("mr-compare-policies: --update-reference needs stable-baselines3 (the rl extra), "
-                         "so that the shipped agent stays in the reference results/compare/")
+    missing = [folder.name for folder in DEFAULT_AGENT if folder.name.replace("_", "-") not in all_policies]
+    if args.update_reference and missing:
+        raise SystemExit(f"mr-compare-policies: --update-reference needs the shipped agents {missing} and "
+                         "stable-baselines3 (the rl extra), so that they stay in the reference results/compare/")
     policies = args.policies or (["passive-0A", "passive-3A", "skyhook", "sensitivity"] if args.quick
                                  else all_policies)
     n_seeds = args.seeds or (2 if args.quick else 5)

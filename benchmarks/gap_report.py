@@ -35,6 +35,7 @@ GAP_METRICS: Mapping[str, tuple[str, str]] = {
 }
 NON_CAUSAL = "whole road (offline, non-causal)"
 FEEDBACK = "no (feedback)"
+PREVIEW = "preview (road ahead)"
 
 
 def road_knowledge(name: str) -> str:
@@ -47,7 +48,22 @@ def road_knowledge(name: str) -> str:
     except ImportError:  # pragma: no cover - a checkout without the registry
         return FEEDBACK
     spec = registry.REGISTRY.get(name)
-    return "preview (road ahead)" if spec is not None and spec.preview else FEEDBACK
+    if spec is None:
+        return PREVIEW if _agent_previews(name) else FEEDBACK
+    return PREVIEW if spec.preview else FEEDBACK
+
+
+def _agent_previews(name: str) -> bool:
+    """Whether the shipped SB3 agent ``name`` (folder ``agents/<name with _>``) observes a preview."""
+    from benchmarks.compare_policies import AGENTS_FOLDER
+
+    meta = AGENTS_FOLDER / name.replace("-", "_") / "observation_names.json"
+    if not meta.is_file():
+        return False
+    import json
+
+    names = json.loads(meta.read_text(encoding="utf-8")).get("observation_names", [])
+    return any(n.startswith(("road_preview", "road_velocity_preview")) for n in names)
 
 
 def shares(results: Mapping[str, EvaluationResult], reference: str, name: str,

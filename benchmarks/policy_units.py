@@ -43,18 +43,22 @@ class PolicyUnit:
     agent: str | None = None
 
     def key(self) -> str:
-        """The unit's store key: its fields, and the agent's files for the SB3 agent."""
+        """The unit's store key: its fields, and the agent's files for an SB3 agent."""
         spec: dict[str, Any] = asdict(self)
-        if self.policy == "sac-agent" and self.agent is not None:
+        if self.agent is not None:
             spec["agent_files"] = {path.name: hashlib.sha256(path.read_bytes()).hexdigest()
                                    for path in sorted(Path(self.agent).glob("*")) if path.is_file()}
         return unit_key(f"{self.policy}--{self.roads[0]}--{len(self.roads)}", spec)
 
 
 def policy_units(policies: Sequence[str], roads: Sequence[str], n_seeds: int, duration: float,
-                 observation: Sequence[str], agent: Path | None, unit_roads: int | None = None) -> list[PolicyUnit]:
+                 observation: Sequence[str], agent: Path | Sequence[Path] | None,
+                 unit_roads: int | None = None) -> list[PolicyUnit]:
     """The units of a run, policy-major: each policy's roads in blocks of ``unit_roads``
-    (None: all in one unit)."""
+    (None: all in one unit); an SB3 agent's units carry its folder (``agent``: the folders)."""
+    from benchmarks.compare_policies import agent_folders
+
+    folders = agent_folders(agent)
     unknown = sorted(set(roads) - set(_SUITE_INDEX))
     if unknown:
         raise ValueError(f"unknown road {unknown}; choose from {list(_SUITE_INDEX)}")
@@ -63,7 +67,7 @@ def policy_units(policies: Sequence[str], roads: Sequence[str], n_seeds: int, du
     size = len(roads) if unit_roads is None else unit_roads
     blocks = [tuple(roads[i:i + size]) for i in range(0, len(roads), size)]
     return [PolicyUnit(policy, block, int(n_seeds), float(duration), tuple(observation),
-                       None if agent is None else str(agent))
+                       str(folders[policy]) if policy in folders else None)
             for policy in policies for block in blocks]
 
 
@@ -72,7 +76,7 @@ def evaluate_unit(unit: PolicyUnit) -> dict[str, np.ndarray]:
     ``record/<signal>`` (steps, n_recorded, n_seeds) for the unit's roads among PLOT_ROADS."""
     from benchmarks.compare_policies import policy_factories
 
-    factories = policy_factories(None if unit.agent is None else Path(unit.agent))
+    factories = policy_factories(None if unit.agent is None else [Path(unit.agent)])
     if unit.policy not in factories:
         raise ValueError(f"unknown policy {unit.policy!r}; choose from {sorted(factories)}")
     cases = [ROAD_SUITE[_SUITE_INDEX[name]] for name in unit.roads]
@@ -80,7 +84,7 @@ def evaluate_unit(unit: PolicyUnit) -> dict[str, np.ndarray]:
     result = evaluate_policy_on_suite(factories[unit.policy], name=unit.policy, cases=cases,
                                       n_seeds=unit.n_seeds, case_indices=[_SUITE_INDEX[n] for n in unit.roads],
                                       env_kwargs={"duration": unit.duration,
-                                                  **env_kwargs_for(unit.policy, unit.observation)},
+                                                  **env_kwargs_for(unit.policy, unit.observation, unit.agent)},
                                       record=RECORD_KEYS if recorded else ())
     # object arrays (the comfort class's names) as fixed-width strings, so that a stored unit
     # loads without pickle and equals a computed one
@@ -94,11 +98,16 @@ def evaluate_unit(unit: PolicyUnit) -> dict[str, np.ndarray]:
     return out
 
 
-def env_kwargs_for(policy: str, observation: Sequence[str]) -> dict[str, Any]:
+def env_kwargs_for(policy: str, observation: Sequence[str], agent: str | Path | None = None) -> dict[str, Any]:
     """The env options ``policy`` runs in: the benchmark's ``observation``, with what a registry
-    law needs beyond it (the road preview of the laws that see ahead)."""
+    law needs beyond it (the road preview of the laws that see ahead); an SB3 agent (its folder
+    ``agent``) the options it was trained with (its observation, preview and action)."""
     from controllers import registry
 
+    if agent is not None:
+        from benchmarks.held_out import agent_env_kwargs
+
+        return agent_env_kwargs(Path(agent))
     if policy in registry.REGISTRY:
         return registry.get(policy).env_kwargs(observation)
     return {"observation": tuple(observation)}
@@ -133,7 +142,7 @@ def run_policies(policies: Sequence[str], roads: Sequence[str], n_seeds: int, du
     store = None if units_folder is None else UnitStore(units_folder)
     keys = None if store is None else [unit.key() for unit in units]
     # the SB3 agent's units cost the most (a network evaluation per step): start them first
-    first = [i for i, unit in enumerate(units) if unit.policy == "sac-agent"]
+    first = [i for i, unit in enumerate(units) if unit.agent is not None]
     parts = run_units(evaluate_unit, units, store=store, keys=keys, progress=progress,
                       desc="policy units", first=first, **execution)
     if store is not None:  # the folder keeps this run's units only

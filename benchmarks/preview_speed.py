@@ -12,12 +12,6 @@ ISO C road, solver wall time per step. Prints a table; writes nothing.
 
 from __future__ import annotations
 
-import sys
-
-if not __package__:
-    print("run it as `python -m benchmarks.preview_speed`", file=sys.stderr)
-    raise SystemExit(2)
-
 import argparse
 import time
 from collections.abc import Sequence
@@ -25,8 +19,8 @@ from collections.abc import Sequence
 from controllers import registry
 from mr_suspension_env.evaluation import ROAD_SUITE, evaluate_policy_on_suite
 
-from .compare_policies import BENCHMARK_OBSERVATION
-from .policy_units import env_kwargs_for
+from benchmarks.compare_policies import BENCHMARK_OBSERVATION
+from benchmarks.policy_units import env_kwargs_for
 
 
 def time_policies(n_seeds: int, duration: float) -> dict[str, float]:

@@ -3,7 +3,8 @@
     mr-train-agent [--algo sac|ppo|td3] [--total-steps N] [--seed S] [--out DIR] [--num-envs N]
                    [--env-kwargs JSON] [--observation a,b,...] [--reward-weights k=w,...|env]
                    [--action NAME] [--duration S] [--resume] [--update-reference]
-    mr-train-agent --evaluate agents/sac_default      # held-out comparison only
+    mr-train-agent --preset td3_default [--update-reference]   # a shipped agent's run
+    mr-train-agent --evaluate agents/td3_default      # held-out comparison only
 
 The run is a :class:`benchmarks.train_config.TrainingConfig` (saved as ``config.json``): the
 training env is the native vector env through ``SB3VecEnvAdapter`` (ISO 8608 classes B-D at
@@ -19,8 +20,9 @@ Seeds come from the seed plan (``mr_suspension_env.seeds``): run seed S owns its
 training and training-evaluation road seeds. Reruns reproduce the weights (deterministic torch
 kernels on ``--threads`` threads; no wall-time stop: ``--max-minutes 0``).
 
-Output folder (``--out``, default ``runs/agent/``, untracked; ``--update-reference``, default options
-only, then copies the finished agent and ``TRAINING.md`` into ``agents/sac_default/``):
+Output folder (``--out``, default ``runs/agent/``, untracked; ``--update-reference`` with a
+``--preset`` and no other option copies the finished agent, ``TRAINING.md`` and the learning
+curve into ``agents/<preset>/``):
 ``model.zip``, ``vecnormalize.pkl``, ``observation_names.json`` (the agent, loadable by
 ``controllers.SB3AgentPolicy``; by default the best held-out model, ``--keep last`` for the
 final one); ``TRAINING.md`` and ``training.json`` (commands, config, versions, wall time, the
@@ -51,10 +53,21 @@ from .reporting import RUNS, display_path, output_folder
 from .train_config import (ALGORITHMS, DEFAULT_HYPERPARAMETERS, DEFAULT_REWARD_WEIGHTS, DEFAULT_TOTAL_STEPS,
                            ConfigError, TrainingConfig, WarmStartConfig)
 
-__all__ = ["main", "build_parser", "config_from_args", "AGENT_FILES", "REFERENCE_AGENT"]
+__all__ = ["main", "build_parser", "config_from_args", "AGENT_FILES", "PRESETS", "REFERENCE_AGENTS"]
 
-#: The shipped agent, rewritten only by ``--update-reference`` (relative to the repository).
-REFERENCE_AGENT = "agents/sac_default"
+#: The shipped agents, each a named set of options (``--preset NAME``: the options become the
+#: command's defaults; ``--update-reference`` with the preset alone rewrites ``agents/NAME/``).
+_SHIPPED_OBSERVATION = "deflection,deflection_rate,body_vel,body_acc,wheel_vel,current,wk_state"
+_SHIPPED = ["--algo", "td3", "--total-steps", "1200000", "--reward-weights", "env", "--wk-shaping", "false",
+            "--action", "force", "--hyperparameters", '{"action_noise": 0.05, "gamma": 0.995}',
+            "--max-minutes", "0"]
+PRESETS: dict[str, list[str]] = {
+    "td3_default": [*_SHIPPED, "--observation", _SHIPPED_OBSERVATION],
+    "td3_preview": [*_SHIPPED, "--observation", _SHIPPED_OBSERVATION + ",road_preview",
+                    "--env-kwargs", '{"preview_time": 0.5, "preview_points": 10}'],
+}
+#: Where the shipped agents live (relative to the repository), rewritten only by ``--update-reference``.
+REFERENCE_AGENTS = "agents"
 #: Options that do not change the trained agent, allowed with ``--update-reference``.
 _REFERENCE_IGNORES = ("resume", "tensorboard", "progress_bar", "verbose", "max_minutes", "throughput_steps")
 #: Command-line hyperparameter flags (dest -> type); each applies to the algorithms that have it.
@@ -126,9 +139,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"env steps in all (default {DEFAULT_TOTAL_STEPS:,}; with --resume, the saved run's)")
     p.add_argument("--seed", type=int, default=0, help="run seed (default 0; see mr_suspension_env.seeds)")
     p.add_argument("--out", type=Path, default=None, help="output folder (default runs/agent/, untracked)")
+    p.add_argument("--preset", choices=sorted(PRESETS), default=None,
+                   help="the options of a shipped agent as the defaults (other flags override them)")
     p.add_argument("--update-reference", action="store_true",
-                   help=f"after a finished run, copy the agent into the committed {REFERENCE_AGENT}/ "
-                        "(default options only)")
+                   help=f"after a finished run, copy the agent into the committed {REFERENCE_AGENTS}/PRESET/ "
+                        "(with --preset and no other option)")
     p.add_argument("--num-envs", type=int, default=16, help="training sub-envs (default 16)")
     p.add_argument("--eval-envs", type=int, default=None, help="held-out evaluation sub-envs (default num-envs)")
     p.add_argument("--eval-freq", type=int, default=100_000, help="env steps between evaluations (0: none)")
@@ -239,7 +254,7 @@ def update_reference(out: Path, reference: Path) -> int:
         print(f"mr-train-agent: the run is {status}; {display_path(reference)}/ is unchanged "
               "(continue with --resume --update-reference)", file=sys.stderr)
         return 1
-    for name in (*AGENT_FILES.values(), "TRAINING.md"):
+    for name in (*AGENT_FILES.values(), "TRAINING.md", "learning_curve.png"):
         atomic_save(lambda p, s=out / name: shutil.copyfile(s, p), reference / name)
     print(f"mr-train-agent: agent copied to {display_path(reference)}/", file=sys.stderr)
     return 0
@@ -250,7 +265,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     args = parser.parse_args(argv)
-    target = output_folder(parser, args, "agent", reference=REFERENCE_AGENT, ignore=_REFERENCE_IGNORES)
+    if args.preset is not None:  # the preset's options become the defaults; then parse again
+        preset = vars(parser.parse_args(PRESETS[args.preset]))
+        parser.set_defaults(**{k: v for k, v in preset.items() if v != parser.get_default(k)},
+                            preset=args.preset)
+        args = parser.parse_args(argv)
+    elif args.update_reference:
+        parser.error(f"--update-reference rewrites a shipped agent: name it with --preset {{{','.join(PRESETS)}}}")
+    target = output_folder(parser, args, "agent", reference=f"{REFERENCE_AGENTS}/{args.preset}",
+                           ignore=_REFERENCE_IGNORES)
     args.out = RUNS / "agent" if args.update_reference else target
     if args.evaluate is not None:
         from .held_out import held_out_comparison

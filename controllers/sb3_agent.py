@@ -1,6 +1,6 @@
 """SB3AgentPolicy: a trained Stable-Baselines3 agent with the controllers' ``predict`` API.
 
-An agent folder (written by ``mr-train-agent``; the shipped one is ``agents/sac_default``)
+An agent folder (written by ``mr-train-agent``; the shipped ones are in ``agents/``)
 holds three files:
 
 * ``model.zip``: the SB3 model (SAC, TD3 or PPO), trained to act in [-1, 1];
@@ -47,7 +47,7 @@ from .base import check_observations
 __all__ = ["SB3AgentPolicy", "DEFAULT_AGENT_DIR", "AGENT_FILES", "observation_names_of"]
 
 #: The shipped agent (a folder beside this package in the source tree).
-DEFAULT_AGENT_DIR = Path(__file__).resolve().parent.parent / "agents" / "sac_default"
+DEFAULT_AGENT_DIR = Path(__file__).resolve().parent.parent / "agents" / "td3_default"
 #: File names inside an agent folder.
 AGENT_FILES = {"model": "model.zip", "vecnormalize": "vecnormalize.pkl",
                "observation_names": "observation_names.json"}
@@ -80,7 +80,7 @@ class SB3AgentPolicy:
         The env it will act in (read once: ``observation_names`` and its action space).
     path : str or Path
         The agent folder, or its ``model.zip`` (the two other files beside it). Default: the
-        shipped agent ``agents/sac_default``. Load only files you trust (they are unpickled).
+        shipped agent ``agents/td3_default``. Load only files you trust (they are unpickled).
     device : str
         Torch device for the model (default ``"cpu"``).
 

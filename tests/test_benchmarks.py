@@ -73,9 +73,10 @@ def test_every_listed_policy_builds_on_the_benchmark_env() -> None:
 
     from benchmarks.policy_units import env_kwargs_for
 
+    agents = compare_policies.agent_folders(compare_policies.DEFAULT_AGENT)
     for name, factory in compare_policies.policy_factories().items():
-        env = MRQuarterCarVectorEnv(2, duration=0.1,
-                                    **env_kwargs_for(name, compare_policies.BENCHMARK_OBSERVATION))
+        env = MRQuarterCarVectorEnv(2, duration=0.1, **env_kwargs_for(
+            name, compare_policies.BENCHMARK_OBSERVATION, agents.get(name)))
         obs, _ = env.reset(seed=0)
         action, _ = factory(env).predict(obs)
         assert action.shape == (2, 1), name
@@ -113,8 +114,8 @@ def test_default_output_is_the_untracked_runs_folder(tmp_path: Path, monkeypatch
     (paper_figures.main, ["--out", "elsewhere"], "--out"),
     (tune_controllers.main, ["--seeds", "1"], "--seeds"),
     (tune_controllers.main, ["--controllers", "skyhook"], "--controllers"),
-    (train_agent.main, ["--seed", "3"], "--seed"),
-    (train_agent.main, ["--total-steps", "1000"], "--total-steps"),
+    (train_agent.main, ["--preset", "td3_default", "--seed", "3"], "--seed"),
+    (train_agent.main, ["--preset", "td3_preview", "--total-steps", "1000"], "--total-steps"),
 ])
 def test_update_reference_refuses_non_default_options(main, argv, dropped, tmp_path: Path,
                                                       monkeypatch: pytest.MonkeyPatch) -> None:
@@ -147,7 +148,7 @@ def test_output_folder_resolution() -> None:
 def test_train_agent_updates_the_reference_only_after_a_finished_run(tmp_path: Path) -> None:
     out, reference = tmp_path / "run", tmp_path / "reference"
     out.mkdir()
-    names = (*train_agent.AGENT_FILES.values(), "TRAINING.md")
+    names = (*train_agent.AGENT_FILES.values(), "TRAINING.md", "learning_curve.png")
     for name in names:
         (out / name).write_text(name)
     (out / "training.json").write_text(json.dumps({"status": "stopped at the time limit"}))
@@ -157,6 +158,21 @@ def test_train_agent_updates_the_reference_only_after_a_finished_run(tmp_path: P
     assert train_agent.update_reference(out, reference) == 0
     assert sorted(p.name for p in reference.iterdir()) == sorted(names)
     assert all((reference / name).read_text() == name for name in names)
+
+
+def test_train_agent_presets_are_the_defaults_and_name_the_reference() -> None:
+    """``--preset`` makes a shipped agent's options the defaults (so ``--update-reference``
+    accepts it alone and writes agents/<preset>/); without a preset the reference is refused."""
+    parser = train_agent.build_parser()
+    for name, options in train_agent.PRESETS.items():
+        config = train_agent.config_from_args(parser.parse_args(options))
+        assert config.algo == "td3" and config.env_kwargs["action"] == "force"
+        assert "wk_state" in config.env_kwargs["observation"]
+        assert ("road_preview" in config.env_kwargs["observation"]) == name.endswith("preview")
+    with pytest.raises(SystemExit):
+        train_agent.main(["--update-reference"])
+    with pytest.raises(SystemExit, match="drop --seed"):
+        train_agent.main(["--preset", "td3_default", "--update-reference", "--seed", "3"])
 
 
 @pytest.mark.parametrize("script", PACKAGE_SCRIPTS)

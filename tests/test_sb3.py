@@ -22,6 +22,7 @@ from benchmarks import train_agent  # noqa: E402
 from benchmarks.sb3_vec_env import (SB3VecEnvAdapter, action_to_current, current_to_action,  # noqa: E402
                                     training_roads)
 from benchmarks.vec_wrappers import VecRewardScale, VecWkComfort  # noqa: E402
+from controllers import PassiveController  # noqa: E402
 from controllers.sb3_agent import DEFAULT_AGENT_DIR, SB3AgentPolicy  # noqa: E402
 from mr_suspension_env.dynamics import COST_NAMES  # noqa: E402
 from mr_suspension_env.env import MRQuarterCarEnv  # noqa: E402
@@ -294,7 +295,7 @@ def test_warm_start_is_an_explicit_opt_in_and_named_in_the_agent(tmp_path: Path)
     with pytest.raises(SystemExit, match="unknown controller 'telepathy'.*skyhook"):
         train_agent.main([*TINY, "--warm-start", "telepathy", "--out", str(tmp_path)])
     with pytest.raises(SystemExit, match="drop --warm-start"):
-        train_agent.main(["--warm-start", "skyhook", "--update-reference"])
+        train_agent.main(["--preset", "td3_default", "--warm-start", "skyhook", "--update-reference"])
 
 
 def test_run_seed_must_be_in_the_seed_plan(tmp_path: Path):
@@ -356,22 +357,27 @@ def test_sb3_evaluate_policy_accepts_the_agent_policy(tiny_agent: Path):
 
 # ------------------------------------------------------------------------------ shipped agent
 
-def test_shipped_agent_beats_passive_0A_on_a_held_out_road():
-    if not (DEFAULT_AGENT_DIR / "model.zip").is_file():
-        pytest.fail(f"the shipped agent is missing from {DEFAULT_AGENT_DIR}")
-    meta = json.loads((DEFAULT_AGENT_DIR / "observation_names.json").read_text())
-    assert meta["observation_names"] == list(MRQuarterCarEnv().observation_names)
+@pytest.mark.parametrize("folder", ["td3_default", "td3_preview", "sac_warm_skyhook"])
+def test_shipped_agents_beat_passive_0A_on_a_held_out_road(folder):
+    """Each shipped agent, in the env of its training options, against passive 0 A on the same
+    held-out realisations (benchmark seeds)."""
+    from benchmarks.held_out import agent_env_kwargs
+
+    path = DEFAULT_AGENT_DIR.parent / folder
+    if not (path / "model.zip").is_file():
+        pytest.fail(f"the shipped agent is missing from {path}")
+    meta = json.loads((path / "observation_names.json").read_text())
+    env_kwargs = agent_env_kwargs(path)
+    assert meta["observation_names"] == list(MRQuarterCarEnv(**env_kwargs).observation_names)
     case = ROAD_CASES["iso-C-72"]
-
-    class Passive:
-        def predict(self, obs, state=None, episode_start=None, deterministic=True):
-            return np.zeros((len(obs), 1), np.float32), state
-
-    agent = evaluate_policy_on_suite(lambda env: SB3AgentPolicy(env), name="agent", cases=[case], n_seeds=2)
-    passive = evaluate_policy_on_suite(lambda env: Passive(), name="0 A", cases=[case], n_seeds=2)
+    agent = evaluate_policy_on_suite(lambda env: SB3AgentPolicy(env, path=path), name="agent", cases=[case],
+                                     n_seeds=2, env_kwargs=env_kwargs)
+    passive = evaluate_policy_on_suite(lambda env: PassiveController(env, current=0.0), name="0 A", cases=[case],
+                                       n_seeds=2)
     assert agent.seeds.min() >= EVALUATION_SEED_BASE
+    np.testing.assert_array_equal(agent.seeds, passive.seeds)
     assert agent.metrics["body_acc_wk_rms"].mean() < passive.metrics["body_acc_wk_rms"].mean()
-    assert sum(p.stat().st_size for p in DEFAULT_AGENT_DIR.iterdir()) < 5_000_000
+    assert sum(p.stat().st_size for p in path.iterdir()) < 5_000_000
 
 
 # ------------------------------------------------------------------ config, env options, seeds
