@@ -159,3 +159,17 @@ def test_ray_local_with_a_killed_worker_writes_the_serial_files(serial_quick: di
     assert killed, "no worker was killed during the run"
     assert _files(tmp_path) == serial_quick
     assert not ray.is_initialized()  # the Ray the command started is shut down
+
+
+@pytest.mark.slow
+def test_limit_rows_on_ray_write_the_serial_files(tmp_path: Path) -> None:
+    """The limit's solves as Ray tasks (fresh caches, 0.5 s of ISO road): the same result files."""
+    pytest.importorskip("casadi", reason="the limit rows need CasADi (the optimal extra)")
+    options = [*QUICK[:-1], "on", "--duration", "0.5", "--roads", "iso-C-72"]
+    compare_policies.cli([*options, "--out", str(tmp_path / "serial"), "--limit-cache", str(tmp_path / "c1"),
+                          "--workers", "1"])
+    compare_policies.cli([*options, "--out", str(tmp_path / "ray"), "--limit-cache", str(tmp_path / "c2"),
+                          "--backend", "ray", "--workers", "2"])
+    for name in (*COMPARED, "share_of_gap.csv"):
+        assert (tmp_path / "serial" / name).read_bytes() == (tmp_path / "ray" / name).read_bytes(), name
+    assert (tmp_path / "ray" / "limit_run.json").is_file()
