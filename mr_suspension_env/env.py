@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 
 from .render import render_frame
 from .roads import Road, make_road
-from .actions import action_bounds, action_to_command
+from .actions import action_bounds, action_to_command, check_command
 from .simulation import Simulation, SuspensionTask, TaskDescription, make_task
 from .step import INFO_SIGNALS, NON_FINITE_REWARD, REWARD_TERM_KEYS, reset_info, single_info, step_batch
 
@@ -159,6 +159,8 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
         self.action_space = action_space_for(self.task)
         self.observation_space = observation_space_for(self.task)
         self._sim = Simulation(self.task, 1)
+        self._force_action = self.task.action == "force"
+        self._max_current = self.task.max_current
         self._clipped = 0
         self._needs_reset = True
 
@@ -189,7 +191,10 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
         if self._needs_reset:
             raise RuntimeError("the episode is over (or never started): call reset() first")
         sim = self._sim
-        command, clipped = action_to_command(self.task, action, sim.cars.signals[:, :1])
+        if self._force_action:
+            command, clipped = action_to_command(self.task, action, sim.cars.signals)
+        else:  # the fast path of the default action
+            command, clipped = check_command(action, self._max_current)
         self._clipped += clipped
         sim.cars.command[0] = command
         observation, ended = sim.advance()
