@@ -13,6 +13,7 @@ policy x road (the most parallel). :func:`run_policies` maps the units through
 from __future__ import annotations
 
 import hashlib
+import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -81,11 +82,21 @@ def evaluate_unit(unit: PolicyUnit) -> dict[str, np.ndarray]:
         raise ValueError(f"unknown policy {unit.policy!r}; choose from {sorted(factories)}")
     cases = [ROAD_SUITE[_SUITE_INDEX[name]] for name in unit.roads]
     recorded = [c for c, name in enumerate(unit.roads) if name in PLOT_ROADS]
-    result = evaluate_policy_on_suite(factories[unit.policy], name=unit.policy, cases=cases,
+    built: list[Any] = []  # the policy, to report a solver's cost per control step (the MPC's)
+
+    def make_policy(env: Any) -> Any:
+        built.append(factories[unit.policy](env))
+        return built[-1]
+
+    result = evaluate_policy_on_suite(make_policy, name=unit.policy, cases=cases,
                                       n_seeds=unit.n_seeds, case_indices=[_SUITE_INDEX[n] for n in unit.roads],
                                       env_kwargs={"duration": unit.duration,
                                                   **env_kwargs_for(unit.policy, unit.observation, unit.agent)},
                                       record=RECORD_KEYS if recorded else ())
+    for policy in built:
+        if getattr(policy, "solves", 0):
+            print(f"{unit.policy}: {1e3 * policy.seconds_per_step:.1f} ms of solver time per control step "
+                  f"and car ({policy.solves:,} solves)", file=sys.stderr)
     # object arrays (the comfort class's names) as fixed-width strings, so that a stored unit
     # loads without pickle and equals a computed one
     out: dict[str, np.ndarray] = {f"metric/{key}": value.astype(str) if value.dtype == object else value
