@@ -50,13 +50,15 @@ class MPCController(Controller):
                              "(..., 'road_preview', 'road_velocity_preview') and preview_time")
         horizon = float(offsets[-1]) if horizon is None else check_gain("horizon", horizon, positive=True)
         periods = horizon / self.control_dt
-        if abs(periods - round(periods)) > 1e-9 * periods or horizon > offsets[-1] * (1 + 1e-12):
+        at_point = np.flatnonzero(np.isclose(offsets, horizon, rtol=1e-9, atol=0.0))
+        if abs(periods - round(periods)) > 1e-9 * periods or at_point.size == 0:
             raise ValueError(f"horizon ({horizon!r} s) must be a whole number of control periods "
-                             f"({self.control_dt!r} s) within the env's preview ({offsets[-1]!r} s)")
+                             f"({self.control_dt!r} s) and one of the env's preview points "
+                             f"{[round(float(t), 6) for t in offsets]} s")
         self.horizon = horizon
         self.n_periods = int(round(periods))
-        used = int(np.count_nonzero(offsets < horizon * (1 + 1e-12)))
-        self._offsets = np.concatenate([[0.0], offsets[:used]])
+        used = int(at_point[0]) + 1
+        self._spacing = float(offsets[0])  # the preview points are equally spaced from 0
         heights = [f"road_preview_{j + 1}" for j in range(used)]
         velocities = [f"road_velocity_preview_{j + 1}" for j in range(used)]
         wk = [f"wk_state_{q}" for q in range(8)] if self.objective == "body_acc_wk_rms" else []
@@ -83,20 +85,14 @@ class MPCController(Controller):
 
     def _road(self, heights: NDArray[np.float64], velocities: NDArray[np.float64]) -> NDArray[np.float64]:
         """The horizon's road as the model takes it: per period, the heights then the velocities
-        at its 2 substeps + 1 half-steps (cubic Hermite between the preview points)."""
+        at its 2 substeps + 1 half-steps, the cubic Hermite interpolant of the preview
+        (``FilteredNoiseRoad``: exact at the points, its velocity the exact derivative)."""
+        from mr_suspension_env.roads import FilteredNoiseRoad
+
         n, n_sub, h = self.n_periods, self._n_sub, 0.5 * self._sim_dt
-        t = (2 * n_sub * np.arange(n)[None, :] + np.arange(2 * n_sub + 1)[:, None]) * h
-        t = np.minimum(t, self._offsets[-1])
-        j = np.clip(np.searchsorted(self._offsets, t, side="right") - 1, 0, self._offsets.size - 2)
-        t0, t1 = self._offsets[j], self._offsets[j + 1]
-        step = t1 - t0
-        s = (t - t0) / step
-        z0, z1, v0, v1 = heights[j], heights[j + 1], velocities[j], velocities[j + 1]
-        h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
-        z = h00 * z0 + h10 * step * v0 + h01 * z1 + h11 * step * v1
-        dh00, dh10, dh01, dh11 = 6 * s**2 - 6 * s, 3 * s**2 - 4 * s + 1, -6 * s**2 + 6 * s, 3 * s**2 - 2 * s
-        v = (dh00 * z0 + dh01 * z1) / step + dh10 * v0 + dh11 * v1
-        return np.vstack([z, v])
+        z, v = FilteredNoiseRoad(heights, velocities, self._spacing).sample(0.0, h, 2 * n_sub * n + 1)
+        index = 2 * n_sub * np.arange(n)[None, :] + np.arange(2 * n_sub + 1)[:, None]
+        return np.vstack([z[index], v[index]])
 
     def _currents(self, columns: dict[str, NDArray[np.float64]]) -> NDArray[np.float64]:
         from mr_suspension_env.optimal import rollout

@@ -83,8 +83,9 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
     ``observation_noise`` adds sensor noise: {name: std} in the signal's unit (a group's std
     applies to all its entries) or one std per name or per entry; each entry gets std times a
     unit-variance deviate (a sum of four uniforms: bell-shaped, within +-3.5 std), from a stream
-    keyed by a draw from ``self.np_random`` at reset. Bounds: the current in [0, I_max] (unbounded
-    when noisy); all others unbounded.
+    keyed by the state of ``self.np_random`` at reset (no draw is taken: the roads are those of
+    the noiseless env, and a seed repeats the noise). Bounds: the current in [0, I_max]
+    (unbounded when noisy); all others unbounded.
 
     ## Rewards
 

@@ -9,6 +9,7 @@ No gymnasium import here: the physics and the task are testable without it.
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -458,6 +459,7 @@ class Simulation:
                 self._start_factors[:, car] = road.start_factor
             elif not road.is_random:  # deterministic profiles: sampled once, at construction
                 self._tabulate(car, road)
+        self._noise_sources: dict[int, tuple[np.random.Generator, int]] = {}  # see _noise_key
         self._over = np.zeros(n, dtype=np.bool_)  # cars whose episode has ended
         self._n_over = 0
         self._block: Callable[..., int] | None = None  # the compiled kernel for these bundles
@@ -472,13 +474,11 @@ class Simulation:
 
     def _samples(self, realisation: RoadRealisation) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Heights [m] and velocities [m/s] of a realisation on the half-step grid of the
-        episode and the preview beyond its end."""
+        episode and, with a preview, beyond its end: a realisation of the episode's length
+        continued (the same road with or without preview)."""
         return realisation.sample(0.0, self._half_step, self.task.table_rows)
 
-    @property
-    def _road_duration(self) -> float:
-        """Length of a tabulated realisation [s]: the episode and the preview beyond it."""
-        return self.task.duration + self.task.preview_reach * self.task.sim_dt
+
 
     def _tabulate(self, car: int, road: Road | None, rng: np.random.Generator | None = None) -> None:
         """Point car ``car`` at a table column holding ``road`` (None: column 0, zeros).
@@ -491,13 +491,13 @@ class Simulation:
             column = 0
         elif road.is_random:
             column = self._private.setdefault(car, self._new_column())
-            self._fill(column, road.realise(rng, self._road_duration,
+            self._fill(column, road.realise(rng, self.task.duration,
                                             sample_interval=self._half_step))
         elif road in self._shared:
             column = self._shared[road]
         else:
             column = self._shared[road] = self._new_column()
-            self._fill(column, road.realise(None, self._road_duration))
+            self._fill(column, road.realise(None, self.task.duration))
         self.streams.road_column[car] = column
         self._tabulated[car] = road
 
@@ -549,8 +549,8 @@ class Simulation:
                 profile = task.road_for(car) if road is None else road
                 if profile.is_random or self._tabulated[car] != profile:
                     self._tabulate(car, profile, rng)  # (random: a new realisation)
-            if noisy:  # after the road's draws: a seed gives the same road with or without noise
-                noise_keys[k] = rng.integers(0, np.iinfo(np.uint64).max, dtype=np.uint64, endpoint=True)
+            if noisy:
+                noise_keys[k] = self._noise_key(car, rng)
         streams = self.streams  # the table may have grown
         on = cars[streamed]
         streams.road_key[cars] = keys
@@ -582,6 +582,18 @@ class Simulation:
         c.signals[WK_ROW:PREVIEW_ROW, cars] = 0.0
         if task.preview_count:
             start_preview(self.plant, c, streams, cars)
+
+    def _noise_key(self, car: int, rng: np.random.Generator) -> np.uint64:
+        """The key of car ``car``'s sensor noise this episode: a hash of ``rng``'s state after
+        the road's draws and of the episodes since ``rng`` was given (a new generator, as a
+        reseed gives, restarts the count). No draw is taken, so the roads are the same with or
+        without noise, episode after episode, and a seed gives the same noise."""
+        source, count = self._noise_sources.get(car, (None, 0))
+        count = count if source is rng else 0
+        self._noise_sources[car] = (rng, count + 1)
+        digest = hashlib.blake2b(repr(rng.bit_generator.state).encode() + count.to_bytes(8, "little"),
+                                 digest_size=8).digest()
+        return np.uint64(int.from_bytes(digest, "little"))
 
     def observation(self) -> NDArray[np.float32]:
         """(n, k) float32 observations of the current signals, with the sensor noise if any

@@ -103,7 +103,9 @@ def test_observation_noise_statistics_and_the_road_unchanged() -> None:
             continue
         # float32 rounding of the observation adds < 1e-6 relative; 5 standard errors
         assert abs(errors[:, q].mean()) < 5 * s / np.sqrt(n)
-        assert errors[:, q].std() == pytest.approx(s, rel=5 * np.sqrt(2.0 / n))
+        # the sample std's relative standard error is sqrt((kurtosis - 1) / (4 n)), kurtosis
+        # 2.7 for the sum of four uniforms: 5 standard errors
+        assert errors[:, q].std() == pytest.approx(s, rel=5 * np.sqrt(1.7 / (4 * n)))
     lag1 = np.corrcoef(errors[:-64, 0], errors[64:, 0])[0, 1]  # one step apart, same car
     assert abs(lag1) < 5 / np.sqrt(n)
 
@@ -190,3 +192,51 @@ def test_noise_per_entry_and_per_group() -> None:
     per_entry = MRQuarterCarEnv(observation=("deflection", "road_preview"), preview_points=5,
                                 observation_noise=stds)
     assert per_entry.task.observation_noise == stds
+
+
+def test_noise_takes_no_draws_and_a_seed_repeats_it() -> None:
+    """Over several episodes (resets without a seed, on a road that draws and on one that does
+    not) the roads are those of the noiseless env; a reseed repeats the noise, a new episode
+    does not."""
+    for road in (ISO, Sine(0.01, 1.3)):
+        clean = MRQuarterCarEnv(road=road, duration=0.05, observation=("deflection",))
+        noisy = MRQuarterCarEnv(road=road, duration=0.05, observation=("deflection",),
+                                observation_noise=(0.001,))
+        first = []
+        for episode in range(3):
+            seed = 7 if episode == 0 else None
+            o_clean, i_clean = clean.reset(seed=seed)
+            o_noisy, i_noisy = noisy.reset(seed=seed)
+            errors = [o_noisy - o_clean]
+            for _ in range(noisy.max_steps):
+                o_clean, *_, i_clean = clean.step(np.array([1.0], np.float32))
+                o_noisy, *_, i_noisy = noisy.step(np.array([1.0], np.float32))
+                assert i_clean["road_height"] == i_noisy["road_height"]
+                errors.append(o_noisy - o_clean)
+            first.append(np.concatenate(errors))
+        assert not np.array_equal(first[0], first[1]) and not np.array_equal(first[1], first[2])
+        o_clean, _ = clean.reset(seed=7)
+        o_noisy, _ = noisy.reset(seed=7)
+        np.testing.assert_array_equal(o_noisy - o_clean, first[0][:1])
+
+
+def test_preview_leaves_a_tabulated_random_road_unchanged() -> None:
+    """A harmonic ISO road (tabulated at each reset) is the same realisation with or without a
+    preview, and the preview is the road met later, past the episode's end too."""
+    road = ISO8608("C", speed=20.0, method="harmonic")
+    plain = MRQuarterCarEnv(road=road, duration=0.5, control_dt=0.001, observation=("deflection",))
+    ahead = MRQuarterCarEnv(road=road, duration=0.5, control_dt=0.001,
+                            observation=("deflection", "road_preview"), preview_time=0.02, preview_points=2)
+    _, i_plain = plain.reset(seed=3)
+    _, i_ahead = ahead.reset(seed=3)
+    heights, previews = [i_ahead["road_height"]], [_preview_rows(ahead)]
+    for _ in range(plain.max_steps):
+        *_, i_plain = plain.step(np.array([0.5], np.float32))
+        *_, i_ahead = ahead.step(np.array([0.5], np.float32))
+        assert i_plain["road_height"] == i_ahead["road_height"]
+        heights.append(i_ahead["road_height"])
+        previews.append(_preview_rows(ahead))
+    heights, previews = np.array(heights), np.array(previews)
+    np.testing.assert_allclose(previews[:-20, 1], heights[20:], rtol=0, atol=1e-12)
+    real = road.realise(np.random.default_rng(3), 0.5, sample_interval=DEFAULT_SAMPLE_INTERVAL)
+    np.testing.assert_allclose(previews[-1], real.height(0.5 + np.array([0.01, 0.02])), rtol=0, atol=1e-12)

@@ -125,3 +125,6 @@ def test_mpc_beats_feedback_laws_on_its_objective() -> None:
         MPCController(MRQuarterCarEnv())
     with pytest.raises(ValueError, match="horizon"):
         MPCController(env, horizon=0.0123)
+    sparse = MRQuarterCarEnv(observation=obs_names, preview_time=0.05, preview_points=5)  # 10 ms apart
+    with pytest.raises(ValueError, match="one of the env's preview points"):
+        MPCController(sparse, horizon=0.015)  # whole periods, but between two preview points
