@@ -186,6 +186,10 @@ class Controller:
     state_init: ClassVar[dict[str, float]] = {}
 
     def __init__(self, env: Any) -> None:
+        task = getattr(getattr(env, "unwrapped", env), "task", None)
+        if getattr(task, "action", "current") != "current":
+            raise ValueError(f"{type(self).__name__} commands the damper current, but the env's action is "
+                             f"{task.action!r}: make the env with action='current' (the default)")
         description = describe_env(env)
         self.observation_names: tuple[str, ...] = description.observation_names
         self.control_dt: float = description.control_dt

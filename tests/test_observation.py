@@ -240,3 +240,10 @@ def test_preview_leaves_a_tabulated_random_road_unchanged() -> None:
     np.testing.assert_allclose(previews[:-20, 1], heights[20:], rtol=0, atol=1e-12)
     real = road.realise(np.random.default_rng(3), 0.5, sample_interval=DEFAULT_SAMPLE_INTERVAL)
     np.testing.assert_allclose(previews[-1], real.height(0.5 + np.array([0.01, 0.02])), rtol=0, atol=1e-12)
+
+
+def test_controllers_refuse_an_env_whose_action_is_the_force() -> None:
+    from controllers import SkyhookController
+
+    with pytest.raises(ValueError, match="action='current'"):
+        SkyhookController(MRQuarterCarEnv(action="force"))
