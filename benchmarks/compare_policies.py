@@ -63,10 +63,12 @@ from .reporting import (RUNS, add_output_arguments, markdown_table, output_folde
 BENCHMARK_OBSERVATION = ("deflection", "deflection_rate", "body_vel", "body_acc", "wheel_vel",
                          "current", "tire_deflection")
 AGENTS_FOLDER = Path(__file__).resolve().parent.parent / "agents"
-#: The shipped SB3 agents: each joins the benchmark as a policy named after its folder
-#: (``td3_default`` -> ``td3-default``) when its files exist and stable-baselines3 is installed.
+#: The shipped agents: each joins the benchmark as a policy named after its folder
+#: (``ars_default`` -> ``ars-default``) when its files exist (an SB3 agent's only with
+#: stable-baselines3 installed; a linear agent needs nothing beyond numpy).
 DEFAULT_AGENT: tuple[Path, ...] = tuple(AGENTS_FOLDER / name for name in
-                                        ("td3_default", "td3_preview", "sac_warm_skyhook"))
+                                        ("ars_default", "ars_preview", "td3_default", "td3_preview",
+                                         "sac_warm_skyhook"))
 REFERENCE = "passive-0A"
 #: Solve figures that describe the run rather than the results: written apart from results.json.
 LIMIT_RUN_FIGURES = ("cache_hits", "solved", "workers", "wall_time_s", "solve_time_s")
@@ -74,23 +76,26 @@ TABLE_METRICS = ("body_acc_wk_rms", "body_acc_rms", "vdv", "dlc", "deflection_rm
 
 
 def agent_folders(agent: Path | Sequence[Path] | None) -> dict[str, Path]:
-    """name -> folder of the SB3 agents among ``agent`` (one folder or several) whose files exist
-    (none without stable-baselines3); the name is the folder's, ``_`` as ``-``."""
+    """name -> folder of the agents among ``agent`` (one folder or several) whose files exist: the
+    linear agents, and the SB3 agents with stable-baselines3 installed; the name is the folder's,
+    ``_`` as ``-``."""
+    from controllers.linear_agent import is_linear_agent
+
     folders = [] if agent is None else [agent] if isinstance(agent, (str, Path)) else list(agent)
-    if not _have_sb3():
-        return {}
-    return {Path(f).name.replace("_", "-"): Path(f) for f in folders if (Path(f) / "model.zip").exists()}
+    sb3 = _have_sb3()
+    return {Path(f).name.replace("_", "-"): Path(f) for f in folders
+            if is_linear_agent(f) or (sb3 and (Path(f) / "model.zip").exists())}
 
 
 def policy_factories(agent: Path | Sequence[Path] | None = DEFAULT_AGENT) -> dict[str, Callable[[Any], Any]]:
     """name -> factory(env) of every policy of the benchmark: every controller of
-    ``controllers.registry`` with its default gains, and the SB3 agents (``agent_folders``)."""
+    ``controllers.registry`` with its default gains, and the agents (``agent_folders``)."""
     import controllers as c
 
     factories: dict[str, Callable[[Any], Any]] = {name: spec.factory()
                                                   for name, spec in c.registry.REGISTRY.items()}
     for name, folder in agent_folders(agent).items():
-        factories[name] = lambda env, folder=folder: c.SB3AgentPolicy(env, path=folder)
+        factories[name] = lambda env, folder=folder: c.load_agent(env, folder)
     return factories
 
 
@@ -290,7 +295,7 @@ def cli(argv: Sequence[str] | None = None) -> dict[str, EvaluationResult]:
     parser.add_argument("--duration", type=float, default=10.0, help="episode length [s] (default 10)")
     add_output_arguments(parser, "compare")
     parser.add_argument("--agent", type=Path, nargs="+", default=list(DEFAULT_AGENT),
-                        help="folders of SB3 agents (default: the shipped ones in agents/)")
+                        help="agent folders, SB3 or linear (default: the shipped ones in agents/)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_limit_arguments(parser)
     add_execution_arguments(parser, workers=False)  # --workers is the limit's: CPUs of a local run

@@ -15,7 +15,8 @@ from typing import Any
 
 from benchmarks.reporting import markdown_table
 from controllers import registry
-from controllers.sb3_agent import AGENT_FILES, SB3AgentPolicy
+from controllers.linear_agent import load_agent
+from controllers.sb3_agent import AGENT_FILES
 from mr_suspension_env.evaluation import ROAD_CASES, evaluate_policy_on_suite
 from mr_suspension_env.simulation import DEFAULT_OBSERVATION
 
@@ -47,7 +48,7 @@ def evaluate_agent(agent_dir: Path, policies: Sequence[str] = ("passive-0A",), n
     classical_env = {"observation": (*DEFAULT_OBSERVATION, "tire_deflection")}
     runs: dict[str, tuple[Any, Mapping[str, Any]]] = {
         name: (registry.factory(name), classical_env) for name in policies}
-    runs["SB3 agent"] = (lambda env: SB3AgentPolicy(env, path=agent_dir), agent_env_kwargs(agent_dir))
+    runs["SB3 agent"] = (lambda env: load_agent(env, agent_dir), agent_env_kwargs(agent_dir))
     results: dict[str, dict[str, Any]] = {}
     for name, (make, env_kwargs) in runs.items():
         try:

@@ -67,5 +67,7 @@ from . import registry  # noqa: E402  (the named controllers: controllers.regist
 # The SB3 agent as a policy of the same API (stable-baselines3 is imported only when an agent
 # is loaded: install the "rl" extra for it).
 from .sb3_agent import SB3AgentPolicy  # noqa: E402, F401  (in __all__)
+# A linear agent (``mr-train-ars``) needs numpy only; ``load_agent`` opens either kind of folder.
+from .linear_agent import LinearAgentPolicy, load_agent  # noqa: E402, F401  (in __all__)
 
-__all__.append("SB3AgentPolicy")
+__all__ += ["SB3AgentPolicy", "LinearAgentPolicy", "load_agent"]

@@ -1,0 +1,265 @@
+"""Augmented random search (ARS) of a linear policy on the native vector env, with common roads.
+
+ARS (Mania, Guy and Recht, "Simple random search of static linear policies is competitive for
+reinforcement learning", NeurIPS 2018) is model-free RL: it perturbs the policy's weights along
+random directions, runs an episode with each ``theta + sigma delta`` and ``theta - sigma delta``,
+and steps along the return differences. Here every candidate of an iteration drives the same
+road realisations (one car per candidate and road in one vector env), so the road, which no
+action changes, cancels out of each difference: the variance that swamps a critic's TD target in
+this env does not enter the search. The policy is :func:`controllers.linear_agent.linear_action`
+on observations normalised by fixed statistics (an episode of the zero policy on the first
+training roads).
+
+Pure functions: :func:`direction_scores` (returns -> per-direction differences) and
+:func:`ars_step` (the update); :func:`train` runs them and is reproducible bit for bit: its only
+randomness is ``numpy.random.default_rng(seed)`` and the seed plan's road seeds.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, fields
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from controllers.agent_action import UnitActionMapping
+from controllers.linear_agent import linear_action
+from mr_suspension_env.seeds import TRAINING_BLOCK, training_evaluation_seed, training_seed
+from mr_suspension_env.simulation import DEFAULT_OBSERVATION
+
+__all__ = ["ARSConfig", "ARSResult", "direction_scores", "ars_step", "train", "training_env",
+           "observation_statistics", "evaluate_linear", "RESERVED_ARS_ENV_KWARGS"]
+
+#: Env options the trainer sets itself (roads, seeds, episode, autoreset).
+RESERVED_ARS_ENV_KWARGS = ("road", "autoreset_mode", "num_envs", "seed", "render_mode", "duration",
+                           "observation", "max_episode_steps")
+
+
+@dataclass(frozen=True)
+class ARSConfig:
+    """Everything that determines the trained weights of an ARS run.
+
+    ``directions`` random directions per iteration, each run as +/- on the same
+    ``roads_per_iteration`` training roads (ISO 8608 B-D at 10-30 m/s, ``training_roads``) for
+    ``episode_duration`` s; the ``top_directions`` best (by max(r+, r-)) enter the step
+    ``learning_rate / (top sigma_R) sum (r+ - r-) delta``. ``delta_std`` is the perturbation of the
+    weights (the policy acts in [-1, 1] on normalised observations). ``env_kwargs`` go to the
+    vector env (action, preview, reward weights, ...); the env's default reward is the objective.
+    Every ``eval_every`` iterations the policy is scored on the run's held-out training-evaluation
+    roads (``eval_envs`` cars, 10 s). ``common_roads=False`` (an ablation) gives every candidate
+    its own road realisations, as independent episodes would.
+    """
+
+    seed: int = 0
+    iterations: int = 1000
+    directions: int = 16
+    top_directions: int = 16
+    roads_per_iteration: int = 12
+    delta_std: float = 0.05
+    learning_rate: float = 0.02
+    episode_duration: float = 5.0
+    observation: tuple[str, ...] = (*DEFAULT_OBSERVATION, "wk_state")
+    env_kwargs: Mapping[str, Any] = field(default_factory=lambda: {"action": "force"})
+    eval_every: int = 50
+    eval_envs: int = 16
+    common_roads: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("iterations", "directions", "top_directions", "roads_per_iteration", "eval_envs"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"ARS {name} must be an int >= 1, got {value!r}")
+        if self.top_directions > self.directions:
+            raise ValueError(f"top_directions ({self.top_directions}) must be <= directions ({self.directions})")
+        if isinstance(self.eval_every, bool) or not isinstance(self.eval_every, int) or self.eval_every < 0:
+            raise ValueError(f"eval_every must be an int >= 0 (0: no evaluation), got {self.eval_every!r}")
+        for name in ("delta_std", "learning_rate", "episode_duration"):
+            if not (np.isfinite(getattr(self, name)) and getattr(self, name) > 0.0):
+                raise ValueError(f"ARS {name} must be a positive number, got {getattr(self, name)!r}")
+        reserved = sorted(set(self.env_kwargs) & set(RESERVED_ARS_ENV_KWARGS))
+        if reserved:
+            raise ValueError(f"env option(s) {reserved} are set by the ARS trainer (observation, episode, roads "
+                             "and seeds have their own options); remove them from env_kwargs")
+        object.__setattr__(self, "observation", tuple(self.observation))
+        object.__setattr__(self, "env_kwargs", MappingProxyType(dict(self.env_kwargs)))
+        if not isinstance(self.common_roads, bool):
+            raise ValueError(f"common_roads must be a bool, got {self.common_roads!r}")
+        training_seed(self.seed, 0, self.seeds_per_iteration)      # the seed plan has room
+        training_evaluation_seed(self.seed, self.eval_envs)
+
+    @property
+    def cars(self) -> int:
+        """Cars of the training env: one per candidate and road."""
+        return 2 * self.directions * self.roads_per_iteration
+
+    @property
+    def seeds_per_iteration(self) -> int:
+        """Road seeds one iteration draws: one per road, or one per car without common roads."""
+        return self.roads_per_iteration if self.common_roads else self.cars
+
+    @property
+    def batches(self) -> int:
+        """Distinct seed batches of the run's training-seed block (iteration i drives i mod this)."""
+        return TRAINING_BLOCK // self.seeds_per_iteration
+
+    def road_seeds(self, iteration: int) -> NDArray[np.int64]:
+        """The road seed of every car (candidate c // K, road slot c % K) in ``iteration``, from the
+        seed plan: the same K seeds for every candidate, unless ``common_roads`` is off."""
+        first = training_seed(self.seed, iteration % self.batches, self.seeds_per_iteration)
+        seeds = first + np.arange(self.seeds_per_iteration, dtype=np.int64)
+        return np.tile(seeds, 2 * self.directions) if self.common_roads else seeds
+
+    def env_steps(self, steps_per_episode: int) -> int:
+        """Env steps (car-steps) of the whole run."""
+        return self.iterations * self.cars * steps_per_episode
+
+    def to_json(self) -> dict[str, Any]:
+        data = {f.name: getattr(self, f.name) for f in fields(self)}
+        data["observation"] = list(self.observation)
+        data["env_kwargs"] = dict(self.env_kwargs)
+        return data
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> ARSConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown ARS config key(s) {unknown}; known: {sorted(known)}")
+        return cls(**{k: tuple(v) if k == "observation" else v for k, v in data.items()})
+
+
+@dataclass(frozen=True)
+class ARSResult:
+    """A finished run: the policy (weights, statistics, action box, expanded signal names) and its record."""
+
+    weights: NDArray[np.float64]
+    obs_mean: NDArray[np.float64]
+    obs_std: NDArray[np.float64]
+    observation_names: tuple[str, ...]
+    action: UnitActionMapping
+    curve: Mapping[str, list[Any]]
+    env_steps: int
+    seconds: float
+
+
+def direction_scores(returns: NDArray[np.float64], directions: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Per-direction scores (r+, r-) from episode returns (2 D, K): candidates ``theta + sigma
+    delta_k`` in rows k < D, ``theta - sigma delta_k`` in rows D + k; column j is road j, driven by
+    every candidate. Each road's returns are divided by their spread over the candidates (so
+    every road weighs alike, whatever its class and speed) and averaged over the roads."""
+    spread = returns.std(axis=0, keepdims=True)
+    scaled = returns / np.where(spread > 0.0, spread, 1.0)
+    return scaled[:directions].mean(axis=1), scaled[directions:].mean(axis=1)
+
+
+def ars_step(weights: NDArray[np.float64], deltas: NDArray[np.float64], r_plus: NDArray[np.float64],
+             r_minus: NDArray[np.float64], learning_rate: float, top: int) -> NDArray[np.float64]:
+    """One ARS (V1-t) update: ``weights + lr / (top sigma_R) sum_k (r+_k - r-_k) delta_k`` over the
+    ``top`` directions with the largest max(r+, r-); sigma_R is the std of their 2 top scores."""
+    order = np.argsort(-np.maximum(r_plus, r_minus), kind="stable")[:top]
+    sigma = float(np.concatenate([r_plus[order], r_minus[order]]).std())
+    if sigma == 0.0:
+        return weights.copy()
+    step = np.tensordot(r_plus[order] - r_minus[order], deltas[order], axes=1)
+    return weights + learning_rate / (top * sigma) * step
+
+
+def training_env(config: ARSConfig, num_cars: int, roads: Sequence[Any], duration: float) -> Any:
+    """The vector env of ``num_cars`` cars on ``roads`` (car c drives roads[c % len(roads)])."""
+    from mr_suspension_env.vector_env import MRQuarterCarVectorEnv
+
+    return MRQuarterCarVectorEnv(num_cars, road=[roads[c % len(roads)] for c in range(num_cars)],
+                                 observation=config.observation, duration=duration, autoreset_mode="SameStep",
+                                 **dict(config.env_kwargs))
+
+
+def _episode(env: Any, weights_per_car: NDArray[np.float64], obs_mean: NDArray[np.float64],
+             obs_std: NDArray[np.float64], action: UnitActionMapping,
+             seeds: Sequence[int]) -> tuple[NDArray[np.float64], Mapping[str, Any]]:
+    """One episode of every car (car c with its own weights (c, d, k)): returns and final info."""
+    obs, _ = env.reset(seed=[int(s) for s in seeds])
+    returns = np.zeros(env.num_envs)
+    info: Mapping[str, Any] = {}
+    for _ in range(env.max_steps):
+        z = (np.asarray(obs, np.float64) - obs_mean) / obs_std
+        unit = np.clip(np.einsum("cdk,ck->cd", weights_per_car, z), -1.0, 1.0)
+        obs, reward, _, _, info = env.step(action.to_env(unit))
+        returns += reward
+    return returns, info
+
+
+def observation_statistics(config: ARSConfig, roads: Sequence[Any]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Mean and std of each observed entry over one episode of the zero policy (unit action 0) on
+    the first training road batch: the fixed normalisation of the policy's input."""
+    env = training_env(config, config.roads_per_iteration, roads, config.episode_duration)
+    action = UnitActionMapping.of_env(env)
+    obs, _ = env.reset(seed=[int(s) for s in config.road_seeds(0)[:env.num_envs]])
+    zero = action.to_env(np.zeros((env.num_envs, action.dim)))
+    seen = []
+    for _ in range(env.max_steps):
+        obs, *_ = env.step(zero)
+        seen.append(np.asarray(obs, np.float64))
+    stacked = np.concatenate(seen)
+    std = stacked.std(axis=0)
+    return stacked.mean(axis=0), np.where(std > 1e-9, std, 1.0)
+
+
+def evaluate_linear(env: Any, weights: NDArray[np.float64], obs_mean: NDArray[np.float64],
+                    obs_std: NDArray[np.float64], seed: int) -> dict[str, float]:
+    """Mean a_w, DLC and return of the policy over one episode of every car of ``env`` (reset with ``seed``)."""
+    action = UnitActionMapping.of_env(env)
+    obs, _ = env.reset(seed=seed)
+    total = 0.0
+    for _ in range(env.max_steps):
+        unit = linear_action(weights, obs_mean, obs_std, np.asarray(obs, np.float64))
+        obs, reward, _, _, info = env.step(action.to_env(unit))
+        total += float(np.sum(reward))
+    metrics = info["final_info"]["episode_metrics"]
+    return {"a_w": float(np.mean(metrics["body_acc_wk_rms"])), "dlc": float(np.mean(metrics["dlc"])),
+            "return": total / env.num_envs}
+
+
+def train(config: ARSConfig, progress: Callable[[int, dict[str, Any]], None] | None = None) -> ARSResult:
+    """Run ARS (module docstring); ``progress(iteration, record)`` after each evaluation."""
+    from benchmarks.sb3_vec_env import training_roads
+
+    started = time.perf_counter()
+    roads = training_roads(config.roads_per_iteration)
+    obs_mean, obs_std = observation_statistics(config, roads)
+    cars = config.cars
+    env = training_env(config, cars, roads, config.episode_duration)
+    eval_env = training_env(config, config.eval_envs, training_roads(config.eval_envs), 10.0)
+    eval_seed = training_evaluation_seed(config.seed, config.eval_envs)
+    action = UnitActionMapping.of_env(env)
+    names = tuple(env.observation_names)
+    rng = np.random.default_rng(config.seed)
+    weights = np.zeros((action.dim, len(names)))
+    curve: dict[str, list[Any]] = {"iteration": [], "env_steps": [], "a_w": [], "dlc": [], "return": []}
+
+    def record(iteration: int) -> None:
+        scores = evaluate_linear(eval_env, weights, obs_mean, obs_std, eval_seed)
+        curve["iteration"].append(iteration)
+        curve["env_steps"].append(iteration * cars * env.max_steps)
+        for key, value in scores.items():
+            curve[key].append(value)
+        if progress is not None:
+            progress(iteration, {k: v[-1] for k, v in curve.items()})
+
+    for iteration in range(config.iterations):
+        if config.eval_every and iteration % config.eval_every == 0:
+            record(iteration)
+        deltas = rng.standard_normal((config.directions, *weights.shape))
+        candidates = np.concatenate([weights + config.delta_std * deltas, weights - config.delta_std * deltas])
+        per_car = np.repeat(candidates, config.roads_per_iteration, axis=0)  # car c: candidate c // K, road c % K
+        returns, _ = _episode(env, per_car, obs_mean, obs_std, action, config.road_seeds(iteration))
+        r_plus, r_minus = direction_scores(returns.reshape(2 * config.directions, config.roads_per_iteration),
+                                           config.directions)
+        weights = ars_step(weights, deltas, r_plus, r_minus, config.learning_rate, config.top_directions)
+    if config.eval_every:
+        record(config.iterations)
+    return ARSResult(weights, obs_mean, obs_std, names, action, curve,
+                     config.env_steps(env.max_steps), time.perf_counter() - started)

@@ -1,0 +1,293 @@
+"""Train a linear agent by augmented random search (``benchmarks.ars``), from scratch.
+
+    mr-train-ars [--preset ars_default|ars_preview] [--seed S] [--iterations N] [--out DIR]
+                 [--observation a,b,...] [--env-kwargs JSON] [--directions D] [--roads K] ...
+    mr-train-ars --preset ars_default --seeds 0,1,2,3,4     # one run per seed, held-out table
+    mr-train-ars --preset ars_default --update-reference    # rewrite agents/ars_default/
+
+A run writes ``--out`` (default ``runs/ars/<preset or "agent">/``, untracked): the agent
+(``observation_names.json`` and ``linear_policy.json``, loadable by
+``controllers.LinearAgentPolicy``, no pickles), ``training.json`` (config, command, versions,
+wall time, the held-out curve), ``TRAINING.md`` and ``learning_curve.png`` (held-out a_w on the
+run's training-evaluation roads against env steps, with passive 0 A and tuned skyhook on the
+same roads). ``--seeds`` trains one run per seed into ``<out>/seed-<S>/`` and scores each on the
+benchmark's held-out ISO 8608 B-D roads at 36-108 km/h against passive 0 A and tuned skyhook
+(``seeds.md``, ``seeds.json``). ``--update-reference`` (a preset, its seed list or none, no other
+option) copies the agent of the preset's seed and its reports into ``agents/<preset>/``.
+"""
+
+from __future__ import annotations
+
+import sys
+
+if not __package__:  # run by path: the relative imports below need the package
+    print("run it as `python -m benchmarks.train_ars` or `mr-train-ars`", file=sys.stderr)
+    raise SystemExit(2)
+
+import argparse
+import json
+import shutil
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from controllers.linear_agent import LINEAR_POLICY_FILE, load_agent
+from controllers.sb3_agent import AGENT_FILES
+
+from .ars import ARSConfig, ARSResult, train
+from .reporting import RUNS, display_path, markdown_table
+
+__all__ = ["main", "build_parser", "PRESETS", "write_agent", "seed_table", "HELD_OUT_SUITE"]
+
+_OBSERVATION = ("deflection", "deflection_rate", "body_vel", "body_acc", "wheel_vel", "current", "wk_state")
+#: The shipped linear agents: the default observation (with the Wk states the reward needs) and
+#: the same with 0.5 s of road preview (heights and velocities at 10 points); both act with the
+#: desired damper force.
+PRESETS: dict[str, dict[str, Any]] = {
+    "ars_default": {"observation": _OBSERVATION, "env_kwargs": {"action": "force"}, "iterations": 800,
+                    "learning_rate": 0.05},
+    "ars_preview": {"observation": (*_OBSERVATION, "road_preview", "road_velocity_preview"),
+                    "env_kwargs": {"action": "force", "preview_time": 0.5, "preview_points": 10},
+                    "iterations": 800, "learning_rate": 0.05},
+}
+#: The seed study's run seeds for --update-reference (the shipped agent is the first one's).
+REFERENCE_SEEDS = (0, 1, 2, 3, 4)
+REFERENCE_AGENTS = Path(__file__).resolve().parent.parent / "agents"
+#: The benchmark's held-out cases of the RL target: ISO 8608 classes B-D at 36, 72 and 108 km/h.
+HELD_OUT_SUITE = tuple(f"iso-{c}-{v}" for c in "BCD" for v in (36, 72, 108))
+_HYPERPARAMETERS = {"iterations": int, "directions": int, "top_directions": int, "roads": int,
+                    "delta_std": float, "learning_rate": float, "episode_duration": float, "eval_every": int}
+
+
+def _names(text: str) -> tuple[str, ...]:
+    names = tuple(s.strip() for s in text.split(",") if s.strip())
+    if not names:
+        raise argparse.ArgumentTypeError(f"expected comma-separated names, got {text!r}")
+    return names
+
+
+def _seeds(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(s) for s in text.split(",") if s.strip())
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(f"--seeds takes comma-separated run seeds, got {text!r}") from error
+
+
+def _json_object(text: str) -> dict[str, Any]:
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as error:
+        raise argparse.ArgumentTypeError(f"expected a JSON object, e.g. '{{\"action\": \"force\"}}': {error}") from error
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"expected a JSON object, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="mr-train-ars", description=__doc__.split("\n\n")[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--preset", choices=sorted(PRESETS), help="a shipped agent's options")
+    parser.add_argument("--seed", type=int, default=None, help="run seed of the seed plan (default 0)")
+    parser.add_argument("--seeds", type=_seeds, default=None, help="one run per seed, then the held-out table")
+    parser.add_argument("--out", type=Path, default=None, help="output folder (default runs/ars/<preset>/)")
+    parser.add_argument("--observation", type=_names, default=None, help="observed signals or groups")
+    parser.add_argument("--env-kwargs", type=_json_object, default=None, help="env options as a JSON object")
+    for name, kind in _HYPERPARAMETERS.items():
+        parser.add_argument(f"--{name.replace('_', '-')}", type=kind, default=None, dest=name)
+    parser.add_argument("--independent-roads", action="store_true",
+                        help="ablation: every candidate drives its own roads (no common realisations)")
+    parser.add_argument("--held-out-seeds", type=int, default=5, help="benchmark seeds per held-out case")
+    parser.add_argument("--update-reference", action="store_true",
+                        help="rewrite agents/<preset>/ (a preset and nothing else)")
+    parser.add_argument("--quiet", action="store_true")
+    return parser
+
+
+def config_from_args(args: argparse.Namespace, seed: int) -> ARSConfig:
+    """The run's config: the preset's options, overridden by the flags given."""
+    options: dict[str, Any] = {k: v for k, v in PRESETS.get(args.preset or "", {}).items()}
+    if args.observation is not None:
+        options["observation"] = args.observation
+    if args.env_kwargs is not None:
+        options["env_kwargs"] = {**options.get("env_kwargs", {"action": "force"}), **args.env_kwargs}
+    for name in _HYPERPARAMETERS:
+        value = getattr(args, name)
+        if value is not None:
+            options["roads_per_iteration" if name == "roads" else name] = value
+    if args.independent_roads:
+        options["common_roads"] = False
+    return ARSConfig(seed=seed, **options)
+
+
+def write_agent(result: ARSResult, config: ARSConfig, out: Path) -> None:
+    """The agent files: ``observation_names.json`` (the SB3 agents' schema) and ``linear_policy.json``."""
+    out.mkdir(parents=True, exist_ok=True)
+    meta = {"observation_names": list(result.observation_names), "algo": "ars", "action": result.action.to_json(),
+            "env_kwargs": {"observation": list(config.observation), **dict(config.env_kwargs)},
+            "seed": config.seed, "training": "from scratch (augmented random search, no demonstrations)"}
+    (out / AGENT_FILES["observation_names"]).write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
+    policy = {"weights": result.weights.tolist(), "obs_mean": result.obs_mean.tolist(),
+              "obs_std": result.obs_std.tolist(),
+              "policy": "a = clip(weights @ ((o - obs_mean) / obs_std), -1, 1); env action by the action box"}
+    (out / LINEAR_POLICY_FILE).write_text(json.dumps(policy, indent=2) + "\n", encoding="utf-8")
+
+
+def _versions() -> dict[str, str]:
+    import platform
+    from importlib import metadata
+
+    versions = {"python": sys.version.split()[0], "platform": platform.platform()}
+    for package in ("numpy", "numba", "gymnasium", "mr-suspension-env"):
+        try:
+            versions[package] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            pass
+    return versions
+
+
+def run_one(config: ARSConfig, out: Path, command: Sequence[str], quiet: bool = False) -> dict[str, Any]:
+    """Train one run into ``out``: agent, training.json, TRAINING.md, learning_curve.png."""
+    from .held_out import plot_learning_curve, reference_a_w
+
+    def progress(iteration: int, record: Mapping[str, Any]) -> None:
+        if not quiet:
+            print(f"iteration {iteration:5d}  env steps {record['env_steps']:>12,}  held-out a_w "
+                  f"{record['a_w']:.4f}  DLC {record['dlc']:.4f}", flush=True)
+
+    result = train(config, progress)
+    write_agent(result, config, out)
+    reference = reference_a_w(config.eval_envs, _eval_seed(config), {"duration": 10.0})
+    record = {"config": config.to_json(), "command": list(command), "versions": _versions(),
+              "wall_time_s": result.seconds, "env_steps": result.env_steps,
+              "env_steps_per_s": result.env_steps / result.seconds, "curve": dict(result.curve),
+              "reference_a_w": reference}
+    (out / "training.json").write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
+    curve = {"timesteps": result.curve["env_steps"], "a_w": [[v] for v in result.curve["a_w"]]}
+    plot_learning_curve(out / "learning_curve.png", curve, {f"{k} (same roads)": v for k, v in reference.items()},
+                        f"ARS, linear policy, run seed {config.seed}")
+    _training_md(out, record)
+    return record
+
+
+def _eval_seed(config: ARSConfig) -> int:
+    from mr_suspension_env.seeds import training_evaluation_seed
+
+    return training_evaluation_seed(config.seed, config.eval_envs)
+
+
+def _training_md(out: Path, record: Mapping[str, Any]) -> None:
+    curve, ref = record["curve"], record["reference_a_w"]
+    rows = [[f"{s:,}", str(i), f"{a:.4f}", f"{d:.4f}", f"{r:.1f}"]
+            for s, i, a, d, r in zip(curve["env_steps"], curve["iteration"], curve["a_w"], curve["dlc"], curve["return"])]
+    text = ["# Training record (augmented random search, linear policy, from scratch)", "",
+            "Command:", "", "    " + " ".join(record["command"]), "",
+            f"Wall time {record['wall_time_s'] / 60:.1f} min, {record['env_steps']:,} env steps "
+            f"({record['env_steps_per_s']:,.0f} env steps/s).", "",
+            "Config:", "", "```json", json.dumps(record["config"], indent=2), "```", "",
+            "Versions: " + ", ".join(f"{k} {v}" for k, v in record["versions"].items()), "",
+            "Held-out a_w [m/s^2] on the run's training-evaluation roads (10 s, deterministic policy); "
+            + ", ".join(f"{k} {v:.4f}" for k, v in ref.items()) + " on the same roads:", "",
+            markdown_table(["env steps", "iteration", "a_w", "DLC", "return"], rows)]
+    (out / "TRAINING.md").write_text("\n".join(text) + "\n", encoding="utf-8")
+
+
+def seed_table(folders: Mapping[int, Path], n_seeds: int = 5) -> tuple[str, dict[str, Any]]:
+    """Held-out a_w and DLC of each run (folder per seed) on ``HELD_OUT_SUITE`` (benchmark seeds,
+    ``n_seeds`` per case) beside passive 0 A and tuned skyhook, with two 95 % confidence
+    half-widths (Student t) of the runs' mean a_w: across the runs, and of the paired difference
+    to skyhook across the road realisations (every row drives the same ones)."""
+    from scipy import stats
+
+    from controllers import registry
+    from mr_suspension_env.evaluation import ROAD_CASES, evaluate_policy_on_suite
+
+    from .held_out import agent_env_kwargs
+
+    cases = [ROAD_CASES[name] for name in HELD_OUT_SUITE]
+    classical = {"observation": (*_OBSERVATION[:-1], "tire_deflection")}
+
+    def score(make: Any, name: str, env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
+        result = evaluate_policy_on_suite(make, name=name, cases=cases, n_seeds=n_seeds, env_kwargs=dict(env_kwargs))
+        a_w = result.metrics["body_acc_wk_rms"]
+        return {"a_w": float(a_w.mean()), "dlc": float(result.metrics["dlc"].mean()), "per_road": a_w.ravel()}
+
+    def half_width(values: NDArray[np.float64]) -> float:
+        if len(values) < 2:
+            return float("nan")
+        return float(stats.t.ppf(0.975, len(values) - 1) * values.std(ddof=1) / np.sqrt(len(values)))
+
+    references = {name: score(registry.factory(name), name, classical) for name in ("passive-0A", "skyhook")}
+    runs = {seed: score(lambda env, f=folder: load_agent(env, f), f"seed {seed}", agent_env_kwargs(folder))
+            for seed, folder in folders.items()}
+    a_w = np.array([r["a_w"] for r in runs.values()])
+    paired = np.mean([r["per_road"] for r in runs.values()], axis=0) - references["skyhook"]["per_road"]
+    summary = {"a_w_mean": float(a_w.mean()), "a_w_ci95_half_width_across_runs": half_width(a_w),
+               "margin_to_skyhook": -float(paired.mean()),
+               "paired_ci95_half_width_across_roads": half_width(paired),
+               "dlc_max": max(r["dlc"] for r in runs.values()), "dlc_passive": references["passive-0A"]["dlc"],
+               "n_seeds_per_case": n_seeds, "cases": list(HELD_OUT_SUITE)}
+    rows = [[f"run seed {s}", f"{r['a_w']:.4f}", f"{r['dlc']:.4f}"] for s, r in runs.items()]
+    rows += [[f"**mean of {len(a_w)} runs**", f"**{a_w.mean():.4f} ± {summary['a_w_ci95_half_width_across_runs']:.4f}**",
+              f"max {summary['dlc_max']:.4f}"]]
+    rows += [[name, f"{r['a_w']:.4f}", f"{r['dlc']:.4f}"] for name, r in references.items()]
+    note = (f"\nMean a_w [m/s^2] and DLC over the benchmark's held-out ISO 8608 B-D roads at 36-108 km/h "
+            f"({len(cases)} cases x {n_seeds} evaluation seeds, the same realisations for every row); "
+            "± is the 95 % confidence half-width across the runs (Student t). Tuned skyhook minus the "
+            f"runs' mean: {summary['margin_to_skyhook']:+.4f} m/s^2, paired over the {paired.size} road "
+            f"realisations: ± {summary['paired_ci95_half_width_across_roads']:.4f}.\n")
+    for r in (*runs.values(), *references.values()):
+        r["per_road"] = r["per_road"].tolist()
+    return markdown_table(["policy", "a_w", "DLC"], rows) + note, {"runs": {str(s): r for s, r in runs.items()},
+                                                                   "references": references, "summary": summary}
+
+
+def _reference_only(args: argparse.Namespace) -> bool:
+    given = {k for k, v in vars(args).items() if v not in (None, False) and k not in ("preset", "update_reference",
+                                                                                      "quiet", "held_out_seeds")}
+    return args.preset is not None and (not given or (given == {"seeds"} and args.seeds == REFERENCE_SEEDS)) \
+        and args.held_out_seeds == 5
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    command = ["mr-train-ars", *(sys.argv[1:] if argv is None else argv)]
+    if args.update_reference and not _reference_only(args):
+        raise SystemExit("mr-train-ars: --update-reference takes a --preset and no other option (the shipped "
+                         "agents are the presets' runs)")
+    if args.seed is not None and args.seeds is not None:
+        raise SystemExit("mr-train-ars: give --seed or --seeds, not both")
+    seeds = REFERENCE_SEEDS if args.update_reference else args.seeds or (args.seed or 0,)
+    out = args.out or RUNS / "ars" / (args.preset or "agent")
+    try:
+        configs = {seed: config_from_args(args, seed) for seed in seeds}
+    except ValueError as error:
+        raise SystemExit(f"mr-train-ars: {error}") from error
+    multi = args.seeds is not None or args.update_reference
+    folders = {seed: out / f"seed-{seed}" if multi else out for seed in seeds}
+    for seed, config in configs.items():
+        record = run_one(config, folders[seed], command, args.quiet)
+        print(f"run seed {seed}: {record['wall_time_s'] / 60:.1f} min, held-out a_w {record['curve']['a_w'][-1]:.4f} "
+              f"(passive {record['reference_a_w']['passive-0A']:.4f}, skyhook {record['reference_a_w']['skyhook']:.4f}) "
+              f"-> {display_path(folders[seed])}/")
+    if multi:
+        table, numbers = seed_table(folders, args.held_out_seeds)
+        (out / "seeds.md").write_text(table, encoding="utf-8")
+        (out / "seeds.json").write_text(json.dumps(numbers, indent=2) + "\n", encoding="utf-8")
+        print(table)
+    if args.update_reference:
+        target = REFERENCE_AGENTS / args.preset
+        target.mkdir(parents=True, exist_ok=True)
+        source = folders[REFERENCE_SEEDS[0]]
+        for name in (AGENT_FILES["observation_names"], LINEAR_POLICY_FILE, "TRAINING.md", "training.json",
+                     "learning_curve.png"):
+            shutil.copyfile(source / name, target / name)
+        shutil.copyfile(out / "seeds.md", target / "SEEDS.md")
+        print(f"updated {display_path(target)}/")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
