@@ -32,7 +32,7 @@ from mr_suspension_env.seeds import TRAINING_BLOCK, training_evaluation_seed, tr
 from mr_suspension_env.simulation import DEFAULT_OBSERVATION
 
 __all__ = ["ARSConfig", "ARSResult", "direction_scores", "ars_step", "train", "training_env",
-           "observation_statistics", "evaluate_linear", "RESERVED_ARS_ENV_KWARGS"]
+           "observation_statistics", "evaluate_linear", "loop_throughput", "RESERVED_ARS_ENV_KWARGS"]
 
 #: Env options the trainer sets itself (roads, seeds, episode, autoreset).
 RESERVED_ARS_ENV_KWARGS = ("road", "autoreset_mode", "num_envs", "seed", "render_mode", "duration",
@@ -185,8 +185,7 @@ def _episode(env: Any, weights_per_car: NDArray[np.float64], obs_mean: NDArray[n
     returns = np.zeros(env.num_envs)
     info: Mapping[str, Any] = {}
     for _ in range(env.max_steps):
-        z = (np.asarray(obs, np.float64) - obs_mean) / obs_std
-        unit = np.clip(np.einsum("cdk,ck->cd", weights_per_car, z), -1.0, 1.0)
+        unit = linear_action(weights_per_car, obs_mean, obs_std, np.asarray(obs, np.float64))
         obs, reward, _, _, info = env.step(action.to_env(unit))
         returns += reward
     return returns, info
@@ -263,3 +262,21 @@ def train(config: ARSConfig, progress: Callable[[int, dict[str, Any]], None] | N
         record(config.iterations)
     return ARSResult(weights, obs_mean, obs_std, names, action, curve,
                      config.env_steps(env.max_steps), time.perf_counter() - started)
+
+
+def loop_throughput(env: Any, steps: int) -> float:
+    """Env steps per second of the ARS inner loop (a linear policy per car, then ``env.step``) on
+    any vector env with a Box action space, e.g. this env or Gymnasium's Pendulum-v1 as a
+    reference measured in the same process. The best of three runs of ``steps`` steps."""
+    action = UnitActionMapping.of_env(env)
+    obs, _ = env.reset(seed=0)
+    k = np.asarray(obs).shape[1]
+    weights = np.zeros((env.num_envs, action.dim, k))
+    mean, std = np.zeros(k), np.ones(k)
+    best = 0.0
+    for _ in range(3):
+        start = time.perf_counter()
+        for _ in range(steps):
+            obs, *_ = env.step(action.to_env(linear_action(weights, mean, std, np.asarray(obs, np.float64))))
+        best = max(best, env.num_envs * steps / (time.perf_counter() - start))
+    return best

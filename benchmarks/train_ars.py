@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 from controllers.linear_agent import LINEAR_POLICY_FILE, load_agent
 from controllers.sb3_agent import AGENT_FILES
 
-from .ars import ARSConfig, ARSResult, train
+from .ars import ARSConfig, ARSResult, loop_throughput, train, training_env
 from .reporting import RUNS, display_path, markdown_table
 
 __all__ = ["main", "build_parser", "PRESETS", "write_agent", "seed_table", "HELD_OUT_SUITE"]
@@ -99,6 +99,8 @@ def build_parser() -> argparse.ArgumentParser:
         parser.add_argument(f"--{name.replace('_', '-')}", type=kind, default=None, dest=name)
     parser.add_argument("--independent-roads", action="store_true",
                         help="ablation: every candidate drives its own roads (no common realisations)")
+    parser.add_argument("--throughput-steps", type=int, default=200,
+                        help="steps of the throughput check beside Pendulum-v1 (0: skip)")
     parser.add_argument("--held-out-seeds", type=int, default=5, help="benchmark seeds per held-out case")
     parser.add_argument("--update-reference", action="store_true",
                         help="rewrite agents/<preset>/ (a preset and nothing else)")
@@ -148,7 +150,23 @@ def _versions() -> dict[str, str]:
     return versions
 
 
-def run_one(config: ARSConfig, out: Path, command: Sequence[str], quiet: bool = False) -> dict[str, Any]:
+def throughput(config: ARSConfig, steps: int) -> dict[str, float]:
+    """Env steps/s of the ARS loop with the run's cars on this env and, as the reference, on
+    Gymnasium's Pendulum-v1 (``SyncVectorEnv`` of as many), measured now in this process."""
+    import gymnasium as gym
+
+    from .sb3_vec_env import training_roads
+
+    quarter_car = training_env(config, config.cars, training_roads(config.roads_per_iteration), config.episode_duration)
+    pendulum = gym.make_vec("Pendulum-v1", num_envs=config.cars, vectorization_mode="sync")
+    try:
+        return {"quarter_car": loop_throughput(quarter_car, steps), "pendulum_v1": loop_throughput(pendulum, steps)}
+    finally:
+        pendulum.close()
+
+
+def run_one(config: ARSConfig, out: Path, command: Sequence[str], quiet: bool = False,
+            throughput_steps: int = 200) -> dict[str, Any]:
     """Train one run into ``out``: agent, training.json, TRAINING.md, learning_curve.png."""
     from .held_out import plot_learning_curve, reference_a_w
 
@@ -164,6 +182,8 @@ def run_one(config: ARSConfig, out: Path, command: Sequence[str], quiet: bool = 
               "wall_time_s": result.seconds, "env_steps": result.env_steps,
               "env_steps_per_s": result.env_steps / result.seconds, "curve": dict(result.curve),
               "reference_a_w": reference}
+    if throughput_steps:
+        record["loop_env_steps_per_s"] = throughput(config, throughput_steps)
     (out / "training.json").write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
     curve = {"timesteps": result.curve["env_steps"], "a_w": [[v] for v in result.curve["a_w"]]}
     plot_learning_curve(out / "learning_curve.png", curve, {f"{k} (same roads)": v for k, v in reference.items()},
@@ -185,7 +205,11 @@ def _training_md(out: Path, record: Mapping[str, Any]) -> None:
     text = ["# Training record (augmented random search, linear policy, from scratch)", "",
             "Command:", "", "    " + " ".join(record["command"]), "",
             f"Wall time {record['wall_time_s'] / 60:.1f} min, {record['env_steps']:,} env steps "
-            f"({record['env_steps_per_s']:,.0f} env steps/s).", "",
+            f"({record['env_steps_per_s']:,.0f} env steps/s over the run, evaluations included).", "",
+            *([f"The ARS loop alone, {record['config']['directions'] * 2 * record['config']['roads_per_iteration']} cars: "
+               f"{record['loop_env_steps_per_s']['quarter_car']:,.0f} env steps/s on this env, "
+               f"{record['loop_env_steps_per_s']['pendulum_v1']:,.0f} on Gymnasium's Pendulum-v1 "
+               "(SyncVectorEnv), measured in the same run.", ""] if "loop_env_steps_per_s" in record else []),
             "Config:", "", "```json", json.dumps(record["config"], indent=2), "```", "",
             "Versions: " + ", ".join(f"{k} {v}" for k, v in record["versions"].items()), "",
             "Held-out a_w [m/s^2] on the run's training-evaluation roads (10 s, deterministic policy); "
@@ -246,9 +270,9 @@ def seed_table(folders: Mapping[int, Path], n_seeds: int = 5) -> tuple[str, dict
 
 def _reference_only(args: argparse.Namespace) -> bool:
     given = {k for k, v in vars(args).items() if v not in (None, False) and k not in ("preset", "update_reference",
-                                                                                      "quiet", "held_out_seeds")}
+                                                                                      "quiet", "held_out_seeds", "throughput_steps")}
     return args.preset is not None and (not given or (given == {"seeds"} and args.seeds == REFERENCE_SEEDS)) \
-        and args.held_out_seeds == 5
+        and args.held_out_seeds == 5 and args.throughput_steps == 200
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -268,7 +292,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     multi = args.seeds is not None or args.update_reference
     folders = {seed: out / f"seed-{seed}" if multi else out for seed in seeds}
     for seed, config in configs.items():
-        record = run_one(config, folders[seed], command, args.quiet)
+        record = run_one(config, folders[seed], command, args.quiet, args.throughput_steps)
         print(f"run seed {seed}: {record['wall_time_s'] / 60:.1f} min, held-out a_w {record['curve']['a_w'][-1]:.4f} "
               f"(passive {record['reference_a_w']['passive-0A']:.4f}, skyhook {record['reference_a_w']['skyhook']:.4f}) "
               f"-> {display_path(folders[seed])}/")

@@ -33,10 +33,12 @@ LINEAR_POLICY_FILE = "linear_policy.json"
 
 def linear_action(weights: NDArray[np.float64], obs_mean: NDArray[np.float64], obs_std: NDArray[np.float64],
                   observation: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Unit actions ``clip(W (o - mean) / std, -1, 1)`` (n, d) of observations (n, k): the one
-    evaluation of a linear policy, shared by the trainer and the deployed agent."""
+    """Unit actions ``clip(W (o - mean) / std, -1, 1)`` (n, d) of observations (n, k), with one
+    policy's weights (d, k) or one per observation (n, d, k): the one evaluation of a linear
+    policy, shared by the trainer (its candidates) and the deployed agent."""
     z = (observation - obs_mean) / obs_std
-    return np.clip(z @ weights.T, -1.0, 1.0)
+    raw = np.einsum("ndk,nk->nd", weights, z) if weights.ndim == 3 else z @ weights.T
+    return np.clip(raw, -1.0, 1.0)
 
 
 def is_linear_agent(folder: str | Path) -> bool:

@@ -17,7 +17,7 @@ from benchmarks import compare_policies, paper_figures, reporting, train_agent, 
 
 ROOT = Path(__file__).resolve().parent.parent
 #: Scripts of benchmarks/ that use relative imports, so cannot run by path.
-PACKAGE_SCRIPTS = ("compare_policies", "paper_figures", "tune_controllers", "train_agent", "limit_suite")
+PACKAGE_SCRIPTS = ("compare_policies", "paper_figures", "tune_controllers", "train_agent", "limit_suite", "train_ars")
 
 
 @pytest.fixture(scope="module")
