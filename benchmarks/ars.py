@@ -3,10 +3,11 @@
 ARS (Mania, Guy and Recht, "Simple random search of static linear policies is competitive for
 reinforcement learning", NeurIPS 2018) is model-free RL: it perturbs the policy's weights along
 random directions, runs an episode with each ``theta + sigma delta`` and ``theta - sigma delta``,
-and steps along the return differences. Here every candidate of an iteration drives the same
-road realisations (one car per candidate and road in one vector env), so the road, which no
-action changes, cancels out of each difference: the variance that swamps a critic's TD target in
-this env does not enter the search. The policy is :func:`controllers.linear_agent.linear_action`
+and steps along the return differences of whole episodes: no critic, so nothing has to resolve
+the action's slow effect on the body mode against per-step rewards the road dominates. Here
+every candidate of an iteration drives the same road realisations (one car per candidate and
+road in one vector env), so the road's own cost cancels out of each difference (without it,
+``common_roads=False``, the search still works, a little worse). The policy is :func:`controllers.linear_agent.linear_action`
 on observations normalised by fixed statistics (an episode of the zero policy on the first
 training roads).
 
@@ -55,12 +56,12 @@ class ARSConfig:
     """
 
     seed: int = 0
-    iterations: int = 1000
+    iterations: int = 800
     directions: int = 16
     top_directions: int = 16
     roads_per_iteration: int = 12
     delta_std: float = 0.05
-    learning_rate: float = 0.02
+    learning_rate: float = 0.05
     episode_duration: float = 5.0
     observation: tuple[str, ...] = (*DEFAULT_OBSERVATION, "wk_state")
     env_kwargs: Mapping[str, Any] = field(default_factory=lambda: {"action": "force"})

@@ -1,0 +1,191 @@
+"""Augmented random search (benchmarks.ars), the linear agent and ``mr-train-ars``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from benchmarks import train_ars
+from benchmarks.ars import ARSConfig, _episode, ars_step, direction_scores, train, training_env
+from benchmarks.sb3_vec_env import training_roads
+from controllers import registry
+from controllers.agent_action import UnitActionMapping
+from controllers.linear_agent import LINEAR_POLICY_FILE, LinearAgentPolicy, linear_action, load_agent
+from mr_suspension_env.evaluation import ROAD_CASES, evaluate_policy_on_suite
+from mr_suspension_env.seeds import TRAINING_BLOCK, TRAINING_SEEDS
+from mr_suspension_env.vector_env import MRQuarterCarVectorEnv
+
+AGENTS = Path(__file__).resolve().parent.parent / "agents"
+TINY = dict(iterations=3, directions=2, top_directions=2, roads_per_iteration=3, episode_duration=0.5,
+            eval_every=2, eval_envs=3)
+
+
+def test_ars_step_follows_the_gradient_of_a_known_objective():
+    """On J(theta) = -|theta - theta*|^2 (returns of +/- sigma delta), the step is the finite-difference
+    gradient estimate: with many directions it points along the analytic gradient -2 (theta - theta*)."""
+    rng = np.random.default_rng(3)
+    theta, target, sigma = np.zeros((1, 6)), rng.standard_normal((1, 6)), 0.01
+    deltas = rng.standard_normal((4000, 1, 6))
+    objective = lambda t: -np.sum((t - target) ** 2, axis=(-2, -1))  # noqa: E731
+    r_plus, r_minus = objective(theta + sigma * deltas), objective(theta - sigma * deltas)
+    step = ars_step(theta, deltas, r_plus, r_minus, learning_rate=1.0, top=4000) - theta
+    gradient = -2.0 * (theta - target)
+    cosine = np.sum(step * gradient) / (np.linalg.norm(step) * np.linalg.norm(gradient))
+    assert cosine > 0.99
+    # top-b keeps only the best directions; equal scores give no step
+    assert np.array_equal(ars_step(theta, deltas[:3], np.ones(3), np.ones(3), 1.0, 3), theta)
+
+
+def test_direction_scores_cancel_what_the_road_adds():
+    """A per-road offset (the road's own cost, the same for every candidate) and a per-road scale
+    change nothing: only differences between candidates on the same road count."""
+    rng = np.random.default_rng(0)
+    returns = rng.standard_normal((8, 5))
+    shifted = returns * rng.uniform(1, 50, 5) - rng.uniform(0, 1e4, 5)
+    for a, b in zip(direction_scores(returns, 4), direction_scores(shifted, 4)):
+        a, b = a - a.mean(), b - b.mean()  # the offset shifts every score alike
+        np.testing.assert_allclose(a, b, atol=1e-12)
+
+
+def test_every_candidate_drives_the_same_roads():
+    """Common roads: candidates with equal weights get equal returns road by road; seeds come from
+    the run's training block, a new batch each iteration."""
+    config = ARSConfig(**TINY)
+    seeds = config.road_seeds(0).reshape(2 * config.directions, config.roads_per_iteration)
+    assert (seeds == seeds[0]).all()
+    assert not set(config.road_seeds(0)) & set(config.road_seeds(1))
+    assert all(int(s) in TRAINING_SEEDS and s < TRAINING_BLOCK for s in config.road_seeds(5))
+    assert set(ARSConfig(**{**TINY, "seed": 1}).road_seeds(0)).isdisjoint(config.road_seeds(0))
+    independent = ARSConfig(**{**TINY, "common_roads": False}).road_seeds(0)
+    assert len(set(independent)) == config.cars
+    roads = training_roads(config.roads_per_iteration)
+    env = training_env(config, config.cars, roads, config.episode_duration)
+    weights = np.tile(np.linspace(-0.5, 0.5, len(env.observation_names)), (config.cars, 1, 1))
+    returns, _ = _episode(env, weights, np.zeros(weights.shape[-1]), np.ones(weights.shape[-1]),
+                          UnitActionMapping.of_env(env), config.road_seeds(0))
+    per_road = returns.reshape(2 * config.directions, config.roads_per_iteration)
+    assert np.array_equal(per_road, np.broadcast_to(per_road[0], per_road.shape))
+    assert len(set(per_road[0])) == config.roads_per_iteration
+
+
+@pytest.mark.parametrize("bad, message", [
+    ({"directions": 0}, "directions"), ({"top_directions": 3, "directions": 2}, "top_directions"),
+    ({"delta_std": 0.0}, "delta_std"), ({"env_kwargs": {"road": "x"}}, "set by the ARS trainer"),
+    ({"seed": -1}, "run seed"), ({"common_roads": 1}, "common_roads")])
+def test_config_errors_name_the_option(bad, message):
+    with pytest.raises(ValueError, match=message):
+        ARSConfig(**{**TINY, **bad})
+    assert ARSConfig.from_json(ARSConfig(**TINY).to_json()) == ARSConfig(**TINY)
+    with pytest.raises(ValueError, match="unknown ARS config"):
+        ARSConfig.from_json({"iterationz": 3})
+
+
+def test_training_is_reproducible_and_the_saved_agent_acts_as_trained(tmp_path):
+    config = ARSConfig(**TINY)
+    first, second = train(config), train(config)
+    assert np.array_equal(first.weights, second.weights) and first.curve == second.curve
+    assert first.weights.shape == (1, len(first.observation_names)) and np.any(first.weights != 0.0)
+    assert first.curve["iteration"] == [0, 2, 3]
+    train_ars.write_agent(first, config, tmp_path)
+    env = MRQuarterCarVectorEnv(4, observation=(*config.observation, "tire_deflection"), action="force")
+    policy = load_agent(env, tmp_path)
+    assert isinstance(policy, LinearAgentPolicy)
+    obs, _ = env.reset(seed=7)
+    expected = first.action.to_env(linear_action(first.weights, first.obs_mean, first.obs_std,
+                                                 obs[:, :len(first.observation_names)].astype(np.float64)))
+    action, state = policy.predict(obs)
+    assert action.shape == (4, 1) and state is None and np.array_equal(action, expected)
+    assert np.array_equal(policy.predict(obs[0])[0], expected[0])
+
+
+def test_linear_agent_errors_name_the_fix(tmp_path):
+    config = ARSConfig(**TINY)
+    result = train(config)
+    train_ars.write_agent(result, config, tmp_path)
+    with pytest.raises(ValueError, match="does not observe"):
+        LinearAgentPolicy(MRQuarterCarVectorEnv(2, action="force"), path=tmp_path)
+    with pytest.raises(ValueError, match="action option"):
+        LinearAgentPolicy(MRQuarterCarVectorEnv(2, observation=config.observation), path=tmp_path)
+    policy = json.loads((tmp_path / LINEAR_POLICY_FILE).read_text())
+    (tmp_path / LINEAR_POLICY_FILE).write_text(json.dumps({**policy, "obs_std": policy["obs_std"][:-1]}))
+    with pytest.raises(ValueError, match="do not fit"):
+        LinearAgentPolicy(MRQuarterCarVectorEnv(2, observation=config.observation, action="force"), path=tmp_path)
+    (tmp_path / LINEAR_POLICY_FILE).unlink()
+    with pytest.raises(FileNotFoundError, match=LINEAR_POLICY_FILE):
+        LinearAgentPolicy(MRQuarterCarVectorEnv(2, observation=config.observation, action="force"), path=tmp_path)
+
+
+def test_cli_refuses_options_that_would_mislabel_a_reference(tmp_path):
+    with pytest.raises(SystemExit, match="no other option"):
+        train_ars.main(["--preset", "ars_default", "--update-reference", "--iterations", "3"])
+    with pytest.raises(SystemExit, match="not both"):
+        train_ars.main(["--seed", "1", "--seeds", "1,2", "--out", str(tmp_path)])
+    with pytest.raises(SystemExit, match="set by the ARS trainer"):
+        train_ars.main(["--env-kwargs", '{"duration": 3}', "--out", str(tmp_path)])
+
+
+def test_cli_seed_study_writes_each_run_and_the_table(tmp_path):
+    code = train_ars.main(["--seeds", "0,1", "--iterations", "2", "--directions", "2", "--top-directions", "2",
+                           "--roads", "3", "--episode-duration", "0.5", "--eval-every", "1",
+                           "--held-out-seeds", "1", "--out", str(tmp_path), "--quiet"])
+    assert code == 0
+    numbers = json.loads((tmp_path / "seeds.json").read_text())
+    assert set(numbers["runs"]) == {"0", "1"} and numbers["summary"]["cases"] == list(train_ars.HELD_OUT_SUITE)
+    for seed in (0, 1):
+        folder = tmp_path / f"seed-{seed}"
+        assert (folder / "TRAINING.md").is_file() and (folder / LINEAR_POLICY_FILE).is_file()
+        assert json.loads((folder / "training.json").read_text())["config"]["seed"] == seed
+
+
+@pytest.mark.parametrize("name", ["ars_default", "ars_preview"])
+def test_shipped_linear_agents_beat_tuned_skyhook_on_held_out_roads(name):
+    """The shipped agents, rerun now on the benchmark's held-out ISO B-D roads (the same
+    realisations for both): lower mean a_w than tuned skyhook, DLC no worse than passive 0 A."""
+    from benchmarks.held_out import agent_env_kwargs
+
+    folder = AGENTS / name
+    cases = [ROAD_CASES[c] for c in train_ars.HELD_OUT_SUITE]
+    classical = {"observation": ("deflection", "deflection_rate", "body_vel", "body_acc", "wheel_vel", "current",
+                                 "tire_deflection")}
+    scores = {}
+    for label, make, env_kwargs in (("agent", lambda env: load_agent(env, folder), agent_env_kwargs(folder)),
+                                    ("skyhook", registry.factory("skyhook"), classical),
+                                    ("passive", registry.factory("passive-0A"), classical)):
+        result = evaluate_policy_on_suite(make, name=label, cases=cases, n_seeds=3, env_kwargs=env_kwargs)
+        scores[label] = (result.metrics["body_acc_wk_rms"].mean(), result.metrics["dlc"].mean())
+    assert scores["agent"][0] < scores["skyhook"][0]
+    assert scores["agent"][1] <= scores["passive"][1]
+
+
+def test_a_shipped_agent_drives_the_registered_env_as_the_vector_env():
+    """The README's use: ``gym.make`` with the agent's env options; its actions equal the vector
+    env's for the same seed, step by step."""
+    import gymnasium as gym
+
+    from benchmarks.held_out import agent_env_kwargs
+
+    folder = AGENTS / "ars_default"
+    single = gym.make("MRQuarterCar-v0", **agent_env_kwargs(folder))
+    vector = MRQuarterCarVectorEnv(1, **agent_env_kwargs(folder))
+    agent_single, agent_vector = load_agent(single, folder), load_agent(vector, folder)
+    obs, _ = single.reset(seed=11)
+    obs_v, _ = vector.reset(seed=11)
+    for _ in range(200):
+        action, _ = agent_single.predict(obs)
+        action_v, _ = agent_vector.predict(obs_v)
+        assert action.shape == (1,) and np.array_equal(action, action_v[0])
+        obs, *_ = single.step(action)
+        obs_v, *_ = vector.step(action_v)
+
+
+@pytest.mark.slow
+def test_the_preset_reproduces_the_shipped_default_agent_bit_for_bit():
+    """``mr-train-ars --preset ars_default`` (run seed 0, about 3 min): the shipped weights exactly."""
+    config = ARSConfig(seed=0, **train_ars.PRESETS["ars_default"])
+    result = train(config)
+    shipped = json.loads((AGENTS / "ars_default" / LINEAR_POLICY_FILE).read_text())
+    assert result.weights.tolist() == shipped["weights"]
+    assert result.obs_mean.tolist() == shipped["obs_mean"] and result.obs_std.tolist() == shipped["obs_std"]
