@@ -11,7 +11,12 @@ road in one vector env), so the road's own cost cancels out of each difference (
 on observations normalised by fixed statistics (an episode of the zero policy on the first
 training roads).
 
-Pure functions: :func:`direction_scores` (returns -> per-direction differences) and
+Against the paper's V1-t/V2-t: the inputs are normalised by statistics frozen before the search
+(V2 updates them as it goes), and each road slot's returns are standardised by their spread over
+the candidates before the slots are averaged, so the objective is the mean over slots of
+standardised returns (every class and speed weighs alike) rather than the plain mean return.
+
+Pure functions: :func:`direction_scores` (returns -> per-direction scores) and
 :func:`ars_step` (the update); :func:`train` runs them and is reproducible bit for bit: its only
 randomness is ``numpy.random.default_rng(seed)`` and the seed plan's road seeds.
 """
@@ -35,6 +40,9 @@ from mr_suspension_env.simulation import DEFAULT_OBSERVATION
 __all__ = ["ARSConfig", "ARSResult", "direction_scores", "ars_step", "train", "training_env",
            "observation_statistics", "evaluate_linear", "loop_throughput", "RESERVED_ARS_ENV_KWARGS"]
 
+#: What the policy observes by default: the default signals and the Wk filter states (which
+#: make the env's default a_w^2 reward Markov).
+DEFAULT_ARS_OBSERVATION: tuple[str, ...] = (*DEFAULT_OBSERVATION, "wk_state")
 #: Env options the trainer sets itself (roads, seeds, episode, autoreset).
 RESERVED_ARS_ENV_KWARGS = ("road", "autoreset_mode", "num_envs", "seed", "render_mode", "duration",
                            "observation", "max_episode_steps")
@@ -63,7 +71,7 @@ class ARSConfig:
     delta_std: float = 0.05
     learning_rate: float = 0.05
     episode_duration: float = 5.0
-    observation: tuple[str, ...] = (*DEFAULT_OBSERVATION, "wk_state")
+    observation: tuple[str, ...] = DEFAULT_ARS_OBSERVATION
     env_kwargs: Mapping[str, Any] = field(default_factory=lambda: {"action": "force"})
     eval_every: int = 50
     eval_envs: int = 16
@@ -89,6 +97,9 @@ class ARSConfig:
         object.__setattr__(self, "env_kwargs", MappingProxyType(dict(self.env_kwargs)))
         if not isinstance(self.common_roads, bool):
             raise ValueError(f"common_roads must be a bool, got {self.common_roads!r}")
+        if self.seeds_per_iteration > TRAINING_BLOCK:
+            raise ValueError(f"an iteration needs {self.seeds_per_iteration:,} road seeds, more than a run's "
+                             f"block of {TRAINING_BLOCK:,} training seeds: lower directions or roads_per_iteration")
         training_seed(self.seed, 0, self.seeds_per_iteration)      # the seed plan has room
         training_evaluation_seed(self.seed, self.eval_envs)
 
@@ -104,7 +115,8 @@ class ARSConfig:
 
     @property
     def batches(self) -> int:
-        """Distinct seed batches of the run's training-seed block (iteration i drives i mod this)."""
+        """Distinct seed batches of the run's training-seed block: iteration i drives batch i mod
+        this, so a run longer than this many iterations meets each realisation again."""
         return TRAINING_BLOCK // self.seeds_per_iteration
 
     def road_seeds(self, iteration: int) -> NDArray[np.int64]:
@@ -119,6 +131,7 @@ class ARSConfig:
         return self.iterations * self.cars * steps_per_episode
 
     def to_json(self) -> dict[str, Any]:
+        """The config as a JSON object (``from_json`` reads it back)."""
         data = {f.name: getattr(self, f.name) for f in fields(self)}
         data["observation"] = list(self.observation)
         data["env_kwargs"] = dict(self.env_kwargs)
@@ -126,6 +139,7 @@ class ARSConfig:
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> ARSConfig:
+        """The config of a ``to_json`` object; unknown keys raise."""
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:
@@ -149,9 +163,12 @@ class ARSResult:
 
 def direction_scores(returns: NDArray[np.float64], directions: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Per-direction scores (r+, r-) from episode returns (2 D, K): candidates ``theta + sigma
-    delta_k`` in rows k < D, ``theta - sigma delta_k`` in rows D + k; column j is road j, driven by
-    every candidate. Each road's returns are divided by their spread over the candidates (so
-    every road weighs alike, whatever its class and speed) and averaged over the roads."""
+    delta_k`` in rows k < D, ``theta - sigma delta_k`` in rows D + k; column j is road slot j (its
+    class and speed; the same realisation for every candidate with common roads). Each slot's
+    returns are divided by their spread over the candidates (so every slot weighs alike,
+    whatever its class and speed) and averaged over the slots."""
+    if returns.ndim != 2 or returns.shape[0] != 2 * directions:
+        raise ValueError(f"returns must be (2 directions, roads) = ({2 * directions}, K), got {returns.shape}")
     spread = returns.std(axis=0, keepdims=True)
     scaled = returns / np.where(spread > 0.0, spread, 1.0)
     return scaled[:directions].mean(axis=1), scaled[directions:].mean(axis=1)
@@ -161,6 +178,8 @@ def ars_step(weights: NDArray[np.float64], deltas: NDArray[np.float64], r_plus: 
              r_minus: NDArray[np.float64], learning_rate: float, top: int) -> NDArray[np.float64]:
     """One ARS (V1-t) update: ``weights + lr / (top sigma_R) sum_k (r+_k - r-_k) delta_k`` over the
     ``top`` directions with the largest max(r+, r-); sigma_R is the std of their 2 top scores."""
+    if not 1 <= top <= len(r_plus):
+        raise ValueError(f"top must be in [1, {len(r_plus)}] (the number of directions), got {top}")
     order = np.argsort(-np.maximum(r_plus, r_minus), kind="stable")[:top]
     sigma = float(np.concatenate([r_plus[order], r_minus[order]]).std())
     if sigma == 0.0:
@@ -181,14 +200,17 @@ def training_env(config: ARSConfig, num_cars: int, roads: Sequence[Any], duratio
 def _episode(env: Any, weights_per_car: NDArray[np.float64], obs_mean: NDArray[np.float64],
              obs_std: NDArray[np.float64], action: UnitActionMapping,
              seeds: Sequence[int]) -> tuple[NDArray[np.float64], Mapping[str, Any]]:
-    """One episode of every car (car c with its own weights (c, d, k)): returns and final info."""
+    """One episode of every car (car c with its own weights (c, d, k)): returns and final info.
+    A car whose episode ends early (a non-finite state terminates it) adds nothing after its end."""
     obs, _ = env.reset(seed=[int(s) for s in seeds])
     returns = np.zeros(env.num_envs)
+    running = np.ones(env.num_envs, dtype=bool)
     info: Mapping[str, Any] = {}
     for _ in range(env.max_steps):
         unit = linear_action(weights_per_car, obs_mean, obs_std, np.asarray(obs, np.float64))
-        obs, reward, _, _, info = env.step(action.to_env(unit))
-        returns += reward
+        obs, reward, terminated, truncated, info = env.step(action.to_env(unit))
+        returns += np.where(running, reward, 0.0)
+        running &= ~(terminated | truncated)
     return returns, info
 
 
@@ -211,16 +233,12 @@ def observation_statistics(config: ARSConfig, roads: Sequence[Any]) -> tuple[NDA
 def evaluate_linear(env: Any, weights: NDArray[np.float64], obs_mean: NDArray[np.float64],
                     obs_std: NDArray[np.float64], seed: int) -> dict[str, float]:
     """Mean a_w, DLC and return of the policy over one episode of every car of ``env`` (reset with ``seed``)."""
-    action = UnitActionMapping.of_env(env)
-    obs, _ = env.reset(seed=seed)
-    total = 0.0
-    for _ in range(env.max_steps):
-        unit = linear_action(weights, obs_mean, obs_std, np.asarray(obs, np.float64))
-        obs, reward, _, _, info = env.step(action.to_env(unit))
-        total += float(np.sum(reward))
+    n = env.num_envs
+    returns, info = _episode(env, np.broadcast_to(weights, (n, *weights.shape)), obs_mean, obs_std,
+                             UnitActionMapping.of_env(env), [seed + i for i in range(n)])
     metrics = info["final_info"]["episode_metrics"]
     return {"a_w": float(np.mean(metrics["body_acc_wk_rms"])), "dlc": float(np.mean(metrics["dlc"])),
-            "return": total / env.num_envs}
+            "return": float(returns.mean())}
 
 
 def train(config: ARSConfig, progress: Callable[[int, dict[str, Any]], None] | None = None) -> ARSResult:

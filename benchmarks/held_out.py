@@ -20,11 +20,15 @@ from controllers.sb3_agent import AGENT_FILES
 from mr_suspension_env.evaluation import ROAD_CASES, evaluate_policy_on_suite
 from mr_suspension_env.simulation import DEFAULT_OBSERVATION
 
-__all__ = ["HELD_OUT_CASES", "evaluate_agent", "held_out_comparison", "agent_env_kwargs",
-           "reference_a_w", "plot_learning_curve"]
+__all__ = ["HELD_OUT_CASES", "AGENT", "CLASSICAL_OBSERVATION", "evaluate_agent", "held_out_comparison",
+           "agent_env_kwargs", "reference_a_w", "plot_learning_curve"]
 
 #: Held-out comparison: ISO 8608 class C cases of the evaluation suite.
 HELD_OUT_CASES = ("iso-C-36", "iso-C-72", "iso-C-108")
+#: The agent's row in :func:`evaluate_agent`'s results.
+AGENT = "agent"
+#: What the registry's classical laws observe here: the default signals and the tire deflection.
+CLASSICAL_OBSERVATION: tuple[str, ...] = (*DEFAULT_OBSERVATION, "tire_deflection")
 #: Training env options that do not describe the car the agent drives (the suite sets its own episode).
 _EPISODE_OPTIONS = ("reward_weights", "duration", "max_episode_steps")
 
@@ -41,14 +45,15 @@ def agent_env_kwargs(agent_dir: Path) -> dict[str, Any]:
 
 def evaluate_agent(agent_dir: Path, policies: Sequence[str] = ("passive-0A",), n_seeds: int = 5,
                    cases: Sequence[str] = HELD_OUT_CASES) -> dict[str, dict[str, Any]]:
-    """a_w (``body_acc_wk_rms``) and DLC per case and over all (means over seeds) of the agent in
-    ``agent_dir`` (as ``"SB3 agent"``) and of the registry controllers ``policies`` (default gains).
-    A policy whose factory raises ValueError is reported with its error."""
+    """a_w (``body_acc_wk_rms``) and DLC per case and over all (means over seeds), and a_w of every
+    realisation (``a_w_all``, case-major), of the agent in ``agent_dir`` (SB3 or linear, as
+    ``AGENT``) and of the registry controllers ``policies`` (default gains), all on the same
+    realisations. A policy whose factory raises ValueError is reported with its error."""
     chosen = [ROAD_CASES[name] for name in cases]
-    classical_env = {"observation": (*DEFAULT_OBSERVATION, "tire_deflection")}
+    classical_env = {"observation": CLASSICAL_OBSERVATION}
     runs: dict[str, tuple[Any, Mapping[str, Any]]] = {
         name: (registry.factory(name), classical_env) for name in policies}
-    runs["SB3 agent"] = (lambda env: load_agent(env, agent_dir), agent_env_kwargs(agent_dir))
+    runs[AGENT] = (lambda env: load_agent(env, agent_dir), agent_env_kwargs(agent_dir))
     results: dict[str, dict[str, Any]] = {}
     for name, (make, env_kwargs) in runs.items():
         try:
@@ -60,7 +65,8 @@ def evaluate_agent(agent_dir: Path, policies: Sequence[str] = ("passive-0A",), n
         aw, dlc = result.metrics["body_acc_wk_rms"], result.metrics["dlc"]
         results[name] = {"a_w": aw.mean(axis=1).tolist(), "dlc": dlc.mean(axis=1).tolist(),
                          "a_w_mean": float(aw.mean()), "dlc_mean": float(dlc.mean()),
-                         "acc_rms_mean": float(result.metrics["body_acc_rms"].mean())}
+                         "acc_rms_mean": float(result.metrics["body_acc_rms"].mean()),
+                         "a_w_all": aw.ravel().tolist()}
     return results
 
 
@@ -100,7 +106,7 @@ def reference_a_w(num_envs: int, seed: int, env_kwargs: Mapping[str, Any],
     out = {}
     for name in policies:
         env = MRQuarterCarVectorEnv(num_envs, road=training_roads(num_envs), autoreset_mode="SameStep",
-                                    observation=(*DEFAULT_OBSERVATION, "tire_deflection"), **episode)
+                                    observation=CLASSICAL_OBSERVATION, **episode)
         law = registry.factory(name)(env)
         obs, _ = env.reset(seed=seed)
         for _ in range(env.max_steps):

@@ -12,8 +12,9 @@ wall time, the held-out curve), ``TRAINING.md`` and ``learning_curve.png`` (held
 run's training-evaluation roads against env steps, with passive 0 A and tuned skyhook on the
 same roads). ``--seeds`` trains one run per seed into ``<out>/seed-<S>/`` and scores each on the
 benchmark's held-out ISO 8608 B-D roads at 36-108 km/h against passive 0 A and tuned skyhook
-(``seeds.md``, ``seeds.json``). ``--update-reference`` (a preset, its seed list or none, no other
-option) copies the agent of the preset's seed and its reports into ``agents/<preset>/``.
+(``seeds.md``, ``seeds.json``). ``--update-reference`` (a preset and no other option) trains the
+reference seeds 0-4 and copies run seed 0's agent and reports, and the seed table as
+``SEEDS.md`` and ``SEEDS.json``, into ``agents/<preset>/``.
 """
 
 from __future__ import annotations
@@ -37,19 +38,18 @@ from numpy.typing import NDArray
 from controllers.linear_agent import LINEAR_POLICY_FILE, load_agent
 from controllers.sb3_agent import AGENT_FILES
 
-from .ars import ARSConfig, ARSResult, loop_throughput, train, training_env
+from .ars import DEFAULT_ARS_OBSERVATION, ARSConfig, ARSResult, loop_throughput, train, training_env
 from .reporting import RUNS, display_path, markdown_table
 
 __all__ = ["main", "build_parser", "PRESETS", "write_agent", "seed_table", "HELD_OUT_SUITE"]
 
-_OBSERVATION = ("deflection", "deflection_rate", "body_vel", "body_acc", "wheel_vel", "current", "wk_state")
 #: The shipped linear agents: the default observation (with the Wk states the reward needs) and
 #: the same with 0.5 s of road preview (heights and velocities at 10 points); both act with the
 #: desired damper force.
 PRESETS: dict[str, dict[str, Any]] = {
-    "ars_default": {"observation": _OBSERVATION, "env_kwargs": {"action": "force"}, "iterations": 800,
+    "ars_default": {"observation": DEFAULT_ARS_OBSERVATION, "env_kwargs": {"action": "force"}, "iterations": 800,
                     "learning_rate": 0.05},
-    "ars_preview": {"observation": (*_OBSERVATION, "road_preview", "road_velocity_preview"),
+    "ars_preview": {"observation": (*DEFAULT_ARS_OBSERVATION, "road_preview", "road_velocity_preview"),
                     "env_kwargs": {"action": "force", "preview_time": 0.5, "preview_points": 10},
                     "iterations": 800, "learning_rate": 0.05},
 }
@@ -71,9 +71,12 @@ def _names(text: str) -> tuple[str, ...]:
 
 def _seeds(text: str) -> tuple[int, ...]:
     try:
-        return tuple(int(s) for s in text.split(",") if s.strip())
+        seeds = tuple(int(s) for s in text.split(",") if s.strip())
     except ValueError as error:
         raise argparse.ArgumentTypeError(f"--seeds takes comma-separated run seeds, got {text!r}") from error
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(f"--seeds takes distinct comma-separated run seeds, e.g. 0,1,2; got {text!r}")
+    return seeds
 
 
 def _json_object(text: str) -> dict[str, Any]:
@@ -96,7 +99,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--observation", type=_names, default=None, help="observed signals or groups")
     parser.add_argument("--env-kwargs", type=_json_object, default=None, help="env options as a JSON object")
     for name, kind in _HYPERPARAMETERS.items():
-        parser.add_argument(f"--{name.replace('_', '-')}", type=kind, default=None, dest=name)
+        field_name = "roads_per_iteration" if name == "roads" else name
+        parser.add_argument(f"--{name.replace('_', '-')}", type=kind, default=None, dest=name,
+                            help=f"ARSConfig.{field_name} (default: the preset's, else {getattr(ARSConfig(), field_name)})")
     parser.add_argument("--independent-roads", action="store_true",
                         help="ablation: every candidate drives its own roads (no common realisations)")
     parser.add_argument("--throughput-steps", type=int, default=200,
@@ -177,7 +182,7 @@ def run_one(config: ARSConfig, out: Path, command: Sequence[str], quiet: bool = 
 
     result = train(config, progress)
     write_agent(result, config, out)
-    reference = reference_a_w(config.eval_envs, _eval_seed(config), {"duration": 10.0})
+    reference = reference_a_w(config.eval_envs, _eval_seed(config), {**dict(config.env_kwargs), "duration": 10.0})
     record = {"config": config.to_json(), "command": list(command), "versions": _versions(),
               "wall_time_s": result.seconds, "env_steps": result.env_steps,
               "env_steps_per_s": result.env_steps / result.seconds, "curve": dict(result.curve),
@@ -225,62 +230,63 @@ def seed_table(folders: Mapping[int, Path], n_seeds: int = 5) -> tuple[str, dict
     to skyhook across the road realisations (every row drives the same ones)."""
     from scipy import stats
 
-    from controllers import registry
-    from mr_suspension_env.evaluation import ROAD_CASES, evaluate_policy_on_suite
-
-    from .held_out import agent_env_kwargs
-
-    cases = [ROAD_CASES[name] for name in HELD_OUT_SUITE]
-    classical = {"observation": (*_OBSERVATION[:-1], "tire_deflection")}
-
-    def score(make: Any, name: str, env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
-        result = evaluate_policy_on_suite(make, name=name, cases=cases, n_seeds=n_seeds, env_kwargs=dict(env_kwargs))
-        a_w = result.metrics["body_acc_wk_rms"]
-        return {"a_w": float(a_w.mean()), "dlc": float(result.metrics["dlc"].mean()), "per_road": a_w.ravel()}
+    from .held_out import AGENT, evaluate_agent
 
     def half_width(values: NDArray[np.float64]) -> float:
         if len(values) < 2:
             return float("nan")
         return float(stats.t.ppf(0.975, len(values) - 1) * values.std(ddof=1) / np.sqrt(len(values)))
 
-    references = {name: score(registry.factory(name), name, classical) for name in ("passive-0A", "skyhook")}
-    runs = {seed: score(lambda env, f=folder: load_agent(env, f), f"seed {seed}", agent_env_kwargs(folder))
-            for seed, folder in folders.items()}
-    a_w = np.array([r["a_w"] for r in runs.values()])
-    paired = np.mean([r["per_road"] for r in runs.values()], axis=0) - references["skyhook"]["per_road"]
+    references: dict[str, dict[str, Any]] = {}
+    runs: dict[int, dict[str, Any]] = {}
+    for seed, folder in folders.items():
+        results = evaluate_agent(folder, () if references else ("passive-0A", "skyhook"), n_seeds=n_seeds,
+                                 cases=HELD_OUT_SUITE)
+        runs[seed] = results.pop(AGENT)
+        references = references or results
+    keep = ("a_w_mean", "dlc_mean", "a_w_all")
+    runs = {seed: {k: r[k] for k in keep} for seed, r in runs.items()}
+    references = {name: {k: r[k] for k in keep} for name, r in references.items()}
+    a_w = np.array([r["a_w_mean"] for r in runs.values()])
+    paired = np.mean([r["a_w_all"] for r in runs.values()], axis=0) - np.asarray(references["skyhook"]["a_w_all"])
     summary = {"a_w_mean": float(a_w.mean()), "a_w_ci95_half_width_across_runs": half_width(a_w),
                "margin_to_skyhook": -float(paired.mean()),
                "paired_ci95_half_width_across_roads": half_width(paired),
-               "dlc_max": max(r["dlc"] for r in runs.values()), "dlc_passive": references["passive-0A"]["dlc"],
+               "dlc_max": max(r["dlc_mean"] for r in runs.values()), "dlc_passive": references["passive-0A"]["dlc_mean"],
                "n_seeds_per_case": n_seeds, "cases": list(HELD_OUT_SUITE)}
-    rows = [[f"run seed {s}", f"{r['a_w']:.4f}", f"{r['dlc']:.4f}"] for s, r in runs.items()]
+    rows = [[f"run seed {s}", f"{r['a_w_mean']:.4f}", f"{r['dlc_mean']:.4f}"] for s, r in runs.items()]
     rows += [[f"**mean of {len(a_w)} runs**", f"**{a_w.mean():.4f} ± {summary['a_w_ci95_half_width_across_runs']:.4f}**",
               f"max {summary['dlc_max']:.4f}"]]
-    rows += [[name, f"{r['a_w']:.4f}", f"{r['dlc']:.4f}"] for name, r in references.items()]
+    rows += [[name, f"{r['a_w_mean']:.4f}", f"{r['dlc_mean']:.4f}"] for name, r in references.items()]
     note = (f"\nMean a_w [m/s^2] and DLC over the benchmark's held-out ISO 8608 B-D roads at 36-108 km/h "
-            f"({len(cases)} cases x {n_seeds} evaluation seeds, the same realisations for every row); "
+            f"({len(HELD_OUT_SUITE)} cases x {n_seeds} evaluation seeds, the same realisations for every row); "
             "± is the 95 % confidence half-width across the runs (Student t). Tuned skyhook minus the "
             f"runs' mean: {summary['margin_to_skyhook']:+.4f} m/s^2, paired over the {paired.size} road "
             f"realisations: ± {summary['paired_ci95_half_width_across_roads']:.4f}.\n")
-    for r in (*runs.values(), *references.values()):
-        r["per_road"] = r["per_road"].tolist()
     return markdown_table(["policy", "a_w", "DLC"], rows) + note, {"runs": {str(s): r for s, r in runs.items()},
                                                                    "references": references, "summary": summary}
 
 
-def _reference_only(args: argparse.Namespace) -> bool:
-    given = {k for k, v in vars(args).items() if v not in (None, False) and k not in ("preset", "update_reference",
-                                                                                      "quiet", "held_out_seeds", "throughput_steps")}
-    return args.preset is not None and (not given or (given == {"seeds"} and args.seeds == REFERENCE_SEEDS)) \
-        and args.held_out_seeds == 5 and args.throughput_steps == 200
+def _reference_changes(args: argparse.Namespace) -> list[str]:
+    """The options of a ``--update-reference`` command that differ from the reference run's
+    (a preset with its defaults; ``--seeds`` only as the reference seeds)."""
+    defaults = vars(build_parser().parse_args([]))
+    changed = [key for key, value in vars(args).items()
+               if key not in ("preset", "update_reference", "quiet") and value != defaults[key]
+               and not (key == "seeds" and value == REFERENCE_SEEDS)]
+    return (["--preset (missing)"] if args.preset is None else []) + ["--" + k.replace("_", "-") for k in changed]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """``mr-train-ars`` (module docstring); 0 on success."""
     args = build_parser().parse_args(argv)
     command = ["mr-train-ars", *(sys.argv[1:] if argv is None else argv)]
-    if args.update_reference and not _reference_only(args):
-        raise SystemExit("mr-train-ars: --update-reference takes a --preset and no other option (the shipped "
-                         "agents are the presets' runs)")
+    if args.update_reference and _reference_changes(args):
+        raise SystemExit(f"mr-train-ars: --update-reference takes a --preset and no other option (the shipped "
+                         f"agents are the presets' runs); drop or fix {', '.join(_reference_changes(args))}")
+    if args.update_reference and not (REFERENCE_AGENTS.parent / "pyproject.toml").is_file():
+        raise SystemExit(f"mr-train-ars: --update-reference needs a checkout of the repository ({REFERENCE_AGENTS} "
+                         "is not in one)")
     if args.seed is not None and args.seeds is not None:
         raise SystemExit("mr-train-ars: give --seed or --seeds, not both")
     seeds = REFERENCE_SEEDS if args.update_reference else args.seeds or (args.seed or 0,)
@@ -293,9 +299,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     folders = {seed: out / f"seed-{seed}" if multi else out for seed in seeds}
     for seed, config in configs.items():
         record = run_one(config, folders[seed], command, args.quiet, args.throughput_steps)
-        print(f"run seed {seed}: {record['wall_time_s'] / 60:.1f} min, held-out a_w {record['curve']['a_w'][-1]:.4f} "
-              f"(passive {record['reference_a_w']['passive-0A']:.4f}, skyhook {record['reference_a_w']['skyhook']:.4f}) "
-              f"-> {display_path(folders[seed])}/")
+        last = (f", held-out a_w {record['curve']['a_w'][-1]:.4f}" if record["curve"]["a_w"] else "")
+        print(f"run seed {seed}: {record['wall_time_s'] / 60:.1f} min{last} (passive "
+              f"{record['reference_a_w']['passive-0A']:.4f}, skyhook {record['reference_a_w']['skyhook']:.4f} on the "
+              f"training-evaluation roads) -> {display_path(folders[seed])}/")
     if multi:
         table, numbers = seed_table(folders, args.held_out_seeds)
         (out / "seeds.md").write_text(table, encoding="utf-8")
@@ -309,6 +316,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                      "learning_curve.png"):
             shutil.copyfile(source / name, target / name)
         shutil.copyfile(out / "seeds.md", target / "SEEDS.md")
+        shutil.copyfile(out / "seeds.json", target / "SEEDS.json")
         print(f"updated {display_path(target)}/")
     return 0
 

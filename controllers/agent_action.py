@@ -11,7 +11,7 @@ training adapter (``benchmarks.sb3_vec_env``) and the deployed agent
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -19,7 +19,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-__all__ = ["UnitActionMapping", "env_action_space"]
+__all__ = ["UnitActionMapping", "env_action_space", "trained_columns", "check_agent_box"]
 
 
 def env_action_space(env: Any) -> spaces.Box:
@@ -105,3 +105,30 @@ class UnitActionMapping:
         """``low`` in float32, rounded up so that it never falls below ``low``."""
         lo = np.asarray(self.low, np.float32)
         return np.where(lo.astype(np.float64) < np.asarray(self.low), np.nextafter(lo, np.float32(np.inf)), lo)
+
+
+def trained_columns(observation_names: Sequence[str], trained: Sequence[str], folder: Any) -> NDArray[np.intp]:
+    """The env's observation columns of the signals an agent (in ``folder``) was trained on, in
+    the agent's order; ValueError naming the env option to fix if the env lacks one, or if the
+    agent lists a signal twice."""
+    duplicated = sorted({name for name in trained if list(trained).count(name) > 1})
+    if duplicated:
+        raise ValueError(f"the agent in {folder} lists the observation signals {duplicated} more than once")
+    missing = [name for name in trained if name not in observation_names]
+    if missing:
+        raise ValueError(
+            f"the agent in {folder} was trained on the observation signals {list(trained)}, but the env does not "
+            f"observe {missing} (it observes {list(observation_names)}). Build the env with "
+            f"observation={tuple(trained)!r}")
+    return np.array([list(observation_names).index(name) for name in trained], dtype=np.intp)
+
+
+def check_agent_box(agent: UnitActionMapping, env: Any, folder: Any, env_kwargs: Mapping[str, Any]) -> None:
+    """ValueError unless ``env`` acts in the box the agent in ``folder`` was trained in (its
+    training env options ``env_kwargs``)."""
+    env_mapping = UnitActionMapping.of_env(env)
+    if env_mapping != agent:
+        raise ValueError(
+            f"the agent in {folder} was trained to act in [{agent.low}, {agent.high}] (env options "
+            f"{dict(env_kwargs)}), but the env acts in [{env_mapping.low}, {env_mapping.high}]: build the env "
+            "with the action option the agent was trained with")

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .agent_action import UnitActionMapping
+from .agent_action import UnitActionMapping, check_agent_box, trained_columns
 from .base import check_observations
 
 __all__ = ["LinearAgentPolicy", "LINEAR_POLICY_FILE", "linear_action", "is_linear_agent", "load_agent"]
@@ -41,6 +41,15 @@ def linear_action(weights: NDArray[np.float64], obs_mean: NDArray[np.float64], o
     return np.clip(raw, -1.0, 1.0)
 
 
+def _entries(path: Path, keys: tuple[str, ...]) -> dict[str, Any]:
+    """The JSON object in ``path``; ValueError naming any of ``keys`` it lacks."""
+    data = json.loads(path.read_text(encoding="utf-8"))
+    missing = [key for key in keys if not isinstance(data, dict) or key not in data]
+    if missing:
+        raise ValueError(f"{path} lacks {missing}: it is not a linear agent's file (rewrite it with mr-train-ars)")
+    return data
+
+
 def is_linear_agent(folder: str | Path) -> bool:
     """Whether ``folder`` holds a linear agent (its ``linear_policy.json``)."""
     return (Path(folder) / LINEAR_POLICY_FILE).is_file()
@@ -50,6 +59,11 @@ def load_agent(env: Any, path: str | Path) -> Any:
     """The policy of the agent folder ``path`` on ``env``: a :class:`LinearAgentPolicy` for a linear
     agent, else an :class:`~controllers.sb3_agent.SB3AgentPolicy` (stable-baselines3 needed)."""
     if is_linear_agent(path):
+        from .sb3_agent import AGENT_FILES
+
+        if (Path(path) / AGENT_FILES["model"]).exists():
+            raise ValueError(f"{path} holds both a linear agent ({LINEAR_POLICY_FILE}) and an SB3 model "
+                             f"({AGENT_FILES['model']}): keep one agent per folder")
         return LinearAgentPolicy(env, path=path)
     from .sb3_agent import SB3AgentPolicy
 
@@ -71,8 +85,8 @@ class LinearAgentPolicy:
     FileNotFoundError
         If a file of the agent is missing.
     ValueError
-        If the files disagree in size, the env does not observe a trained signal, or the env
-        acts in another box than the agent was trained in.
+        If a file lacks an entry, the files disagree in size or hold non-finite numbers, the env
+        does not observe a trained signal, or the env acts in another box than the agent's.
     """
 
     def __init__(self, env: Any, *, path: str | Path) -> None:
@@ -84,38 +98,26 @@ class LinearAgentPolicy:
             if not needed.is_file():
                 raise FileNotFoundError(f"agent file {needed} not found (a linear agent folder holds "
                                         f"{AGENT_FILES['observation_names']} and {LINEAR_POLICY_FILE})")
-        meta = json.loads(meta_path.read_text(encoding="utf-8"))
-        policy = json.loads(policy_path.read_text(encoding="utf-8"))
+        meta = _entries(meta_path, ("observation_names", "action"))
+        policy = _entries(policy_path, ("weights", "obs_mean", "obs_std"))
         self.path = folder
         self.algo: str = str(meta.get("algo", "ars"))
         self.trained_observation_names: tuple[str, ...] = tuple(meta["observation_names"])
         self.weights = np.asarray(policy["weights"], dtype=np.float64)
         self.obs_mean = np.asarray(policy["obs_mean"], dtype=np.float64)
         self.obs_std = np.asarray(policy["obs_std"], dtype=np.float64)
-        k = len(self.trained_observation_names)
-        if self.weights.ndim != 2 or self.weights.shape[1] != k or self.obs_mean.shape != (k,) \
-                or self.obs_std.shape != (k,):
-            raise ValueError(f"{policy_path}: weights {self.weights.shape}, obs_mean {self.obs_mean.shape} and "
-                             f"obs_std {self.obs_std.shape} do not fit the {k} observed signals (weights (d, {k}))")
-        if not (np.all(np.isfinite(self.weights)) and np.all(np.isfinite(self.obs_mean))
-                and np.all(self.obs_std > 0.0)):
-            raise ValueError(f"{policy_path}: weights and means must be finite and obs_std > 0")
-        self.observation_names = observation_names_of(env)
-        missing = [n for n in self.trained_observation_names if n not in self.observation_names]
-        if missing:
-            raise ValueError(
-                f"the agent in {folder} was trained on the observation signals {list(self.trained_observation_names)}, "
-                f"but the env does not observe {missing} (it observes {list(self.observation_names)}). Build "
-                f"the env with observation={self.trained_observation_names!r}")
-        self._columns = np.array([self.observation_names.index(n) for n in self.trained_observation_names],
-                                 dtype=np.intp)
         self.action_mapping = UnitActionMapping.from_json(meta["action"])
-        env_mapping = UnitActionMapping.of_env(env)
-        if env_mapping != self.action_mapping or self.weights.shape[0] != env_mapping.dim:
-            raise ValueError(
-                f"the agent in {folder} was trained to act in [{self.action_mapping.low}, {self.action_mapping.high}] "
-                f"(env options {meta.get('env_kwargs', {})}), but the env acts in [{env_mapping.low}, "
-                f"{env_mapping.high}]: build the env with the action option the agent was trained with")
+        k, d = len(self.trained_observation_names), self.action_mapping.dim
+        if self.weights.shape != (d, k) or self.obs_mean.shape != (k,) or self.obs_std.shape != (k,):
+            raise ValueError(f"{policy_path}: weights {self.weights.shape}, obs_mean {self.obs_mean.shape} and "
+                             f"obs_std {self.obs_std.shape} do not fit {k} observed signals and a {d}-dimensional "
+                             f"action (weights ({d}, {k}), obs_mean and obs_std ({k},))")
+        if not (np.all(np.isfinite(self.weights)) and np.all(np.isfinite(self.obs_mean))
+                and np.all(np.isfinite(self.obs_std)) and np.all(self.obs_std > 0.0)):
+            raise ValueError(f"{policy_path}: weights and obs_mean must be finite and obs_std finite and > 0")
+        self.observation_names = observation_names_of(env)
+        self._columns = trained_columns(self.observation_names, self.trained_observation_names, folder)
+        check_agent_box(self.action_mapping, env, folder, meta.get("env_kwargs", {}))
 
     def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[NDArray[np.float32], Any]:

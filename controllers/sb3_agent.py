@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .agent_action import UnitActionMapping
+from .agent_action import UnitActionMapping, check_agent_box, trained_columns
 from .base import check_observations
 
 __all__ = ["SB3AgentPolicy", "DEFAULT_AGENT_DIR", "AGENT_FILES", "observation_names_of"]
@@ -108,22 +108,10 @@ class SB3AgentPolicy:
         self.trained_observation_names: tuple[str, ...] = tuple(meta["observation_names"])
         self.observation_names = observation_names_of(env)
         self.obs_dim = len(self.observation_names)
-        missing = [name for name in self.trained_observation_names if name not in self.observation_names]
-        if missing:
-            raise ValueError(
-                f"the agent in {folder} was trained on the observation signals "
-                f"{list(self.trained_observation_names)}, but the env does not observe {missing} (it observes "
-                f"{list(self.observation_names)}). Build the env with observation={self.trained_observation_names!r}")
-        self._columns = np.array([self.observation_names.index(n) for n in self.trained_observation_names],
-                                 dtype=np.intp)
+        self._columns = trained_columns(self.observation_names, self.trained_observation_names, folder)
         self.action_mapping = UnitActionMapping.from_json(meta["action"]) if "action" in meta \
             else UnitActionMapping.of_env(env)
-        env_mapping = UnitActionMapping.of_env(env)
-        if env_mapping != self.action_mapping:
-            raise ValueError(
-                f"the agent in {folder} was trained to act in [{self.action_mapping.low}, {self.action_mapping.high}] "
-                f"(env options {meta.get('env_kwargs', {})}), but the env acts in [{env_mapping.low}, "
-                f"{env_mapping.high}]: build the env with the action option the agent was trained with")
+        check_agent_box(self.action_mapping, env, folder, meta.get("env_kwargs", {}))
         self._load_statistics(stats_path)
         self.model = self._load_model(model_path, device)
 

@@ -11,16 +11,16 @@ import pytest
 from benchmarks import train_ars
 from benchmarks.ars import ARSConfig, _episode, ars_step, direction_scores, train, training_env
 from benchmarks.sb3_vec_env import training_roads
-from controllers import registry
 from controllers.agent_action import UnitActionMapping
 from controllers.linear_agent import LINEAR_POLICY_FILE, LinearAgentPolicy, linear_action, load_agent
-from mr_suspension_env.evaluation import ROAD_CASES, evaluate_policy_on_suite
 from mr_suspension_env.seeds import TRAINING_BLOCK, TRAINING_SEEDS
 from mr_suspension_env.vector_env import MRQuarterCarVectorEnv
 
 AGENTS = Path(__file__).resolve().parent.parent / "agents"
 TINY = dict(iterations=3, directions=2, top_directions=2, roads_per_iteration=3, episode_duration=0.5,
             eval_every=2, eval_envs=3)
+_TINY_FLAGS = ["--iterations", "2", "--directions", "2", "--top-directions", "2", "--roads", "3",
+               "--episode-duration", "0.5", "--eval-every", "1", "--throughput-steps", "5"]
 
 
 def test_ars_step_follows_the_gradient_of_a_known_objective():
@@ -35,8 +35,21 @@ def test_ars_step_follows_the_gradient_of_a_known_objective():
     gradient = -2.0 * (theta - target)
     cosine = np.sum(step * gradient) / (np.linalg.norm(step) * np.linalg.norm(gradient))
     assert cosine > 0.99
-    # top-b keeps only the best directions; equal scores give no step
+    # equal scores give no step
     assert np.array_equal(ars_step(theta, deltas[:3], np.ones(3), np.ones(3), 1.0, 3), theta)
+
+
+def test_ars_step_keeps_only_the_top_directions():
+    """top = 1: the step is along the direction with the best max(r+, r-) alone, of length
+    lr (r+ - r-) / sigma_R with sigma_R the std of that direction's two scores."""
+    deltas = np.eye(3)[:, None, :]          # direction k moves weight k
+    r_plus, r_minus = np.array([1.0, 5.0, 2.0]), np.array([0.0, 1.0, 4.0])
+    step = ars_step(np.zeros((1, 3)), deltas, r_plus, r_minus, learning_rate=0.5, top=1)
+    np.testing.assert_allclose(step, [[0.0, 0.5 * 4.0 / np.std([5.0, 1.0]), 0.0]], rtol=1e-12)
+    with pytest.raises(ValueError, match="top must be in"):
+        ars_step(np.zeros((1, 3)), deltas, r_plus, r_minus, learning_rate=0.5, top=4)
+    with pytest.raises(ValueError, match="returns must be"):
+        direction_scores(np.zeros((5, 2)), 2)
 
 
 def test_direction_scores_cancel_what_the_road_adds():
@@ -52,13 +65,14 @@ def test_direction_scores_cancel_what_the_road_adds():
 
 def test_every_candidate_drives_the_same_roads():
     """Common roads: candidates with equal weights get equal returns road by road; seeds come from
-    the run's training block, a new batch each iteration."""
+    the run's training block, a new batch each iteration until the block's batches are used up."""
     config = ARSConfig(**TINY)
     seeds = config.road_seeds(0).reshape(2 * config.directions, config.roads_per_iteration)
     assert (seeds == seeds[0]).all()
     assert not set(config.road_seeds(0)) & set(config.road_seeds(1))
     assert all(int(s) in TRAINING_SEEDS and s < TRAINING_BLOCK for s in config.road_seeds(5))
     assert set(ARSConfig(**{**TINY, "seed": 1}).road_seeds(0)).isdisjoint(config.road_seeds(0))
+    assert np.array_equal(config.road_seeds(config.batches), config.road_seeds(0))  # the block wraps
     independent = ARSConfig(**{**TINY, "common_roads": False}).road_seeds(0)
     assert len(set(independent)) == config.cars
     roads = training_roads(config.roads_per_iteration)
@@ -74,13 +88,20 @@ def test_every_candidate_drives_the_same_roads():
 @pytest.mark.parametrize("bad, message", [
     ({"directions": 0}, "directions"), ({"top_directions": 3, "directions": 2}, "top_directions"),
     ({"delta_std": 0.0}, "delta_std"), ({"env_kwargs": {"road": "x"}}, "set by the ARS trainer"),
-    ({"seed": -1}, "run seed"), ({"common_roads": 1}, "common_roads")])
+    ({"seed": -1}, "run seed"), ({"common_roads": 1}, "common_roads"),
+    ({"directions": 700, "common_roads": False}, "lower directions or roads_per_iteration")])
 def test_config_errors_name_the_option(bad, message):
     with pytest.raises(ValueError, match=message):
         ARSConfig(**{**TINY, **bad})
     assert ARSConfig.from_json(ARSConfig(**TINY).to_json()) == ARSConfig(**TINY)
     with pytest.raises(ValueError, match="unknown ARS config"):
         ARSConfig.from_json({"iterationz": 3})
+
+
+def test_training_with_independent_roads_runs_every_car_on_its_own_road():
+    result = train(ARSConfig(**{**TINY, "common_roads": False}))
+    assert np.all(np.isfinite(result.weights)) and np.any(result.weights != 0.0)
+    assert result.curve["a_w"] and all(np.isfinite(result.curve["a_w"]))
 
 
 def test_training_is_reproducible_and_the_saved_agent_acts_as_trained(tmp_path):
@@ -118,9 +139,47 @@ def test_linear_agent_errors_name_the_fix(tmp_path):
         LinearAgentPolicy(MRQuarterCarVectorEnv(2, observation=config.observation, action="force"), path=tmp_path)
 
 
-def test_cli_refuses_options_that_would_mislabel_a_reference(tmp_path):
+@pytest.mark.parametrize("extra", [["--iterations", "3"], ["--eval-every", "0"], ["--seed", "0"],
+                                   ["--independent-roads"], ["--seeds", "0,1"], ["--held-out-seeds", "2"]])
+def test_cli_refuses_options_that_would_mislabel_a_reference(extra):
     with pytest.raises(SystemExit, match="no other option"):
-        train_ars.main(["--preset", "ars_default", "--update-reference", "--iterations", "3"])
+        train_ars.main(["--preset", "ars_default", "--update-reference", *extra])
+    with pytest.raises(SystemExit, match="--preset"):
+        train_ars.main(["--update-reference"])
+
+
+def test_cli_refuses_bad_seed_lists(tmp_path, capsys):
+    for bad in ("", "1,1", "a"):
+        with pytest.raises(SystemExit):
+            train_ars.main(["--seeds", bad, "--out", str(tmp_path)])
+        assert "--seeds" in capsys.readouterr().err
+
+
+def test_cli_without_evaluations(tmp_path):
+    assert train_ars.main([*_TINY_FLAGS, "--eval-every", "0", "--out", str(tmp_path), "--quiet"]) == 0
+    record = json.loads((tmp_path / "training.json").read_text())
+    assert record["curve"]["a_w"] == [] and (tmp_path / LINEAR_POLICY_FILE).is_file()
+
+
+def test_update_reference_copies_the_first_seed_and_the_table(tmp_path, monkeypatch):
+    """The copy step of --update-reference, on a tiny preset in a temporary agents folder."""
+    tiny = {"observation": ARSConfig().observation, "env_kwargs": {"action": "force"}, **TINY}
+    monkeypatch.setitem(train_ars.PRESETS, "tiny", tiny)
+    monkeypatch.setattr(train_ars, "REFERENCE_SEEDS", (0, 1))
+    monkeypatch.setattr(train_ars, "REFERENCE_AGENTS", tmp_path / "agents")
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "pyproject.toml").write_text("")
+    assert train_ars.main(["--preset", "tiny", "--update-reference", "--quiet"]) == 0
+    target = tmp_path / "agents" / "tiny"
+    assert {p.name for p in target.iterdir()} == {
+        "observation_names.json", LINEAR_POLICY_FILE, "TRAINING.md", "training.json", "learning_curve.png",
+        "SEEDS.md", "SEEDS.json"}
+    assert (target / LINEAR_POLICY_FILE).read_text() == \
+        (tmp_path / "runs" / "ars" / "tiny" / "seed-0" / LINEAR_POLICY_FILE).read_text()
+    assert set(json.loads((target / "SEEDS.json").read_text())["runs"]) == {"0", "1"}
+
+
+def test_cli_errors(tmp_path):
     with pytest.raises(SystemExit, match="not both"):
         train_ars.main(["--seed", "1", "--seeds", "1,2", "--out", str(tmp_path)])
     with pytest.raises(SystemExit, match="set by the ARS trainer"):
@@ -128,9 +187,8 @@ def test_cli_refuses_options_that_would_mislabel_a_reference(tmp_path):
 
 
 def test_cli_seed_study_writes_each_run_and_the_table(tmp_path):
-    code = train_ars.main(["--seeds", "0,1", "--iterations", "2", "--directions", "2", "--top-directions", "2",
-                           "--roads", "3", "--episode-duration", "0.5", "--eval-every", "1",
-                           "--held-out-seeds", "1", "--out", str(tmp_path), "--quiet"])
+    code = train_ars.main(["--seeds", "0,1", *_TINY_FLAGS, "--held-out-seeds", "1", "--out", str(tmp_path),
+                           "--quiet"])
     assert code == 0
     numbers = json.loads((tmp_path / "seeds.json").read_text())
     assert set(numbers["runs"]) == {"0", "1"} and numbers["summary"]["cases"] == list(train_ars.HELD_OUT_SUITE)
@@ -142,22 +200,27 @@ def test_cli_seed_study_writes_each_run_and_the_table(tmp_path):
 
 @pytest.mark.parametrize("name", ["ars_default", "ars_preview"])
 def test_shipped_linear_agents_beat_tuned_skyhook_on_held_out_roads(name):
-    """The shipped agents, rerun now on the benchmark's held-out ISO B-D roads (the same
-    realisations for both): lower mean a_w than tuned skyhook, DLC no worse than passive 0 A."""
-    from benchmarks.held_out import agent_env_kwargs
+    """The shipped agents (run seed 0's weights), rerun now on the benchmark's held-out ISO B-D
+    roads: the committed SEEDS.json figures exactly, below tuned skyhook on a_w on the same
+    realisations, DLC no worse than passive 0 A."""
+    from benchmarks.held_out import AGENT, evaluate_agent
 
     folder = AGENTS / name
-    cases = [ROAD_CASES[c] for c in train_ars.HELD_OUT_SUITE]
-    classical = {"observation": ("deflection", "deflection_rate", "body_vel", "body_acc", "wheel_vel", "current",
-                                 "tire_deflection")}
-    scores = {}
-    for label, make, env_kwargs in (("agent", lambda env: load_agent(env, folder), agent_env_kwargs(folder)),
-                                    ("skyhook", registry.factory("skyhook"), classical),
-                                    ("passive", registry.factory("passive-0A"), classical)):
-        result = evaluate_policy_on_suite(make, name=label, cases=cases, n_seeds=3, env_kwargs=env_kwargs)
-        scores[label] = (result.metrics["body_acc_wk_rms"].mean(), result.metrics["dlc"].mean())
-    assert scores["agent"][0] < scores["skyhook"][0]
-    assert scores["agent"][1] <= scores["passive"][1]
+    committed = json.loads((folder / "SEEDS.json").read_text())
+    results = evaluate_agent(folder, ("passive-0A", "skyhook"), n_seeds=committed["summary"]["n_seeds_per_case"],
+                             cases=train_ars.HELD_OUT_SUITE)
+    np.testing.assert_allclose(results[AGENT]["a_w_all"], committed["runs"]["0"]["a_w_all"], rtol=1e-12)
+    np.testing.assert_allclose(results["skyhook"]["a_w_all"], committed["references"]["skyhook"]["a_w_all"],
+                               rtol=1e-12)
+    assert results[AGENT]["a_w_mean"] < results["skyhook"]["a_w_mean"]
+    assert results[AGENT]["dlc_mean"] <= results["passive-0A"]["dlc_mean"]
+
+
+def test_linear_agents_join_the_benchmark_without_stable_baselines3(monkeypatch):
+    from benchmarks import compare_policies
+
+    monkeypatch.setattr(compare_policies, "_have_sb3", lambda: False)
+    assert set(compare_policies.agent_folders(compare_policies.DEFAULT_AGENT)) == {"ars-default", "ars-preview"}
 
 
 def test_a_shipped_agent_drives_the_registered_env_as_the_vector_env():

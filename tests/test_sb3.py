@@ -462,8 +462,8 @@ def test_smoke_run_saves_reloads_and_evaluates_an_agent(tmp_path: Path):
     assert train_agent.main([*args, "--out", str(tmp_path)]) == 0
     record = json.loads((tmp_path / "training.json").read_text())
     assert record["status"] == "finished" and record["timesteps"] >= 2000 and record["warm_start"] is None
-    assert set(record["held_out"]) == {"passive-0A", "skyhook", "SB3 agent"}
-    assert all(math.isfinite(v) for v in record["held_out"]["SB3 agent"]["a_w"])
+    assert set(record["held_out"]) == {"passive-0A", "skyhook", "agent"}
+    assert all(math.isfinite(v) for v in record["held_out"]["agent"]["a_w"])
     # the held-out a_w per evaluation (one per evaluation episode) and its curve
     a_w = record["evaluations"]["a_w"]
     assert len(a_w) == len(record["evaluations"]["timesteps"]) and all(len(r) == 2 for r in a_w)
