@@ -134,6 +134,25 @@ def test_linear_agent_errors_name_the_fix(tmp_path):
     (tmp_path / LINEAR_POLICY_FILE).write_text(json.dumps({**policy, "obs_std": policy["obs_std"][:-1]}))
     with pytest.raises(ValueError, match="do not fit"):
         LinearAgentPolicy(MRQuarterCarVectorEnv(2, observation=config.observation, action="force"), path=tmp_path)
+    env = MRQuarterCarVectorEnv(2, observation=config.observation, action="force")
+    (tmp_path / LINEAR_POLICY_FILE).write_text(json.dumps({**policy, "obs_std": [float("inf")] * len(policy["obs_std"])}))
+    with pytest.raises(ValueError, match="obs_std finite"):
+        LinearAgentPolicy(env, path=tmp_path)
+    (tmp_path / LINEAR_POLICY_FILE).write_text(json.dumps({"weights": policy["weights"]}))
+    with pytest.raises(ValueError, match="lacks"):
+        LinearAgentPolicy(env, path=tmp_path)
+    (tmp_path / LINEAR_POLICY_FILE).write_text(json.dumps(policy))
+    meta_path = tmp_path / "observation_names.json"
+    meta = json.loads(meta_path.read_text())
+    names = meta["observation_names"]
+    meta_path.write_text(json.dumps({**meta, "observation_names": [names[0], *names[:-1]]}))
+    with pytest.raises(ValueError, match="more than once"):
+        LinearAgentPolicy(env, path=tmp_path)
+    meta_path.write_text(json.dumps(meta))
+    (tmp_path / "model.zip").write_bytes(b"")
+    with pytest.raises(ValueError, match="one agent per folder"):
+        load_agent(env, tmp_path)
+    (tmp_path / "model.zip").unlink()
     (tmp_path / LINEAR_POLICY_FILE).unlink()
     with pytest.raises(FileNotFoundError, match=LINEAR_POLICY_FILE):
         LinearAgentPolicy(MRQuarterCarVectorEnv(2, observation=config.observation, action="force"), path=tmp_path)
