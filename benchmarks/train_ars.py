@@ -289,6 +289,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                          "is not in one)")
     if args.seed is not None and args.seeds is not None:
         raise SystemExit("mr-train-ars: give --seed or --seeds, not both")
+    if args.held_out_seeds < 1 or args.throughput_steps < 0:
+        raise SystemExit(f"mr-train-ars: --held-out-seeds must be >= 1 and --throughput-steps >= 0, got "
+                         f"{args.held_out_seeds} and {args.throughput_steps}")
     seeds = REFERENCE_SEEDS if args.update_reference else args.seeds or (args.seed or 0,)
     out = args.out or RUNS / "ars" / (args.preset or "agent")
     try:

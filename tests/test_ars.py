@@ -203,6 +203,8 @@ def test_cli_errors(tmp_path):
         train_ars.main(["--seed", "1", "--seeds", "1,2", "--out", str(tmp_path)])
     with pytest.raises(SystemExit, match="set by the ARS trainer"):
         train_ars.main(["--env-kwargs", '{"duration": 3}', "--out", str(tmp_path)])
+    with pytest.raises(SystemExit, match="--held-out-seeds must be >= 1"):
+        train_ars.main(["--seeds", "0,1", "--held-out-seeds", "0", "--out", str(tmp_path)])
 
 
 def test_cli_seed_study_writes_each_run_and_the_table(tmp_path):
