@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from controllers.linear_agent import LINEAR_POLICY_FILE, load_agent
+from controllers.linear_agent import LINEAR_POLICY_FILE
 from controllers.sb3_agent import AGENT_FILES
 
 from .ars import DEFAULT_ARS_OBSERVATION, ARSConfig, ARSResult, loop_throughput, train, training_env

@@ -10,18 +10,16 @@ No gymnasium import here: the physics and the task are testable without it.
 from __future__ import annotations
 
 import hashlib
-import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
 from .damper import Damper, PolynomialMRDamper
-from .dynamics import (COST_NAMES, N_COSTS, N_SIGNALS, SIGNAL_INDEX, SIGNAL_NAMES,
+from .dynamics import (COST_NAMES, N_COSTS, SIGNAL_INDEX, SIGNAL_NAMES,
                        QuarterCarModel, physics_substeps)
 from .kernel import (N_TOTALS, N_WK_SECTIONS, PREVIEW_ROW, WK_ROW, Cars, Plant, Streams, advance,
                      compiled_block, observe, start_preview)
