@@ -52,7 +52,7 @@ from mr_suspension_env.evaluation import (QUICK_SUITE, RECORD_KEYS, ROAD_SUITE, 
 from mr_suspension_env.metrics import EPISODE_METRIC_UNITS
 
 from .gap_report import gap_plot, gap_rows, gap_table
-from .limit import add_limit_arguments, benchmark_limit
+from .limit import add_limit_arguments, benchmark_limit, limit_workers
 from .execution import EXECUTION_DESTS, add_execution_arguments, execution_options
 from .policy_units import run_policies
 from .reporting import (RUNS, add_output_arguments, markdown_table, output_folder, provenance, write_atomic,
@@ -305,6 +305,10 @@ def cli(argv: Sequence[str] | None = None) -> dict[str, EvaluationResult]:
     args = parser.parse_args(argv)
     out = output_folder(parser, args, "compare", ignore=("no_progress", "limit", "limit_cache", "workers",
                                                          *EXECUTION_DESTS, "unit_roads"))
+    if args.ray_address is not None and args.workers is not None:
+        parser.error("--workers sets the processes or the CPUs of a Ray started here; a cluster at "
+                     "--ray-address has its own CPUs: drop --workers")
+    workers = limit_workers(parser, args)
     execution = execution_options(parser, args)
     if args.unit_roads is not None and args.unit_roads < 1:
         parser.error(f"--unit-roads must be >= 1, got {args.unit_roads}")
@@ -329,7 +333,7 @@ def cli(argv: Sequence[str] | None = None) -> dict[str, EvaluationResult]:
     limit_mode = "on" if args.update_reference and args.limit == "auto" else args.limit
     suite = {case.name: (i, case) for i, case in enumerate(ROAD_SUITE)}
     bounds, limit, note = benchmark_limit(limit_mode, [suite[r][1] for r in roads], [suite[r][0] for r in roads],
-                                          n_seeds, args.duration, args.limit_cache, args.workers,
+                                          n_seeds, args.duration, args.limit_cache, workers,
                                           {"observation": BENCHMARK_OBSERVATION}, RECORD_KEYS,
                                           execution=execution)
     results.update(bounds)

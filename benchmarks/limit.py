@@ -49,7 +49,7 @@ from benchmarks.reporting import RUNS
 
 __all__ = ["LIMIT_ROWS", "LimitUnit", "LimitSolution", "LimitCache", "DEFAULT_CACHE", "map_units",
            "solve_unit", "solve_limits", "suite_units", "limit_results", "gap_shares",
-           "add_limit_arguments", "default_workers", "replay_tolerance", "cached", "benchmark_limit"]
+           "add_limit_arguments", "limit_workers", "default_workers", "replay_tolerance", "cached", "benchmark_limit"]
 
 #: Benchmark row name -> the objective its currents minimise (an env episode metric).
 LIMIT_ROWS: Mapping[str, str] = {"limit-wk": "body_acc_wk_rms", "limit-rms": "body_acc_rms"}
@@ -306,8 +306,17 @@ def add_limit_arguments(parser: argparse.ArgumentParser, default: str = "auto") 
                              "auto (only if every solve is cached) (default %(default)s)")
     parser.add_argument("--limit-cache", type=Path, default=DEFAULT_CACHE,
                         help=f"folder of the cached solves (default {DEFAULT_CACHE.as_posix()}/, untracked)")
-    parser.add_argument("--workers", type=int, default=default_workers(),
-                        help="processes for the solves (default: the CPUs available, %(default)s)")
+    parser.add_argument("--workers", type=int, default=None,
+                        help=f"processes for the solves (default: the CPUs available, {default_workers()})")
+
+
+def limit_workers(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    """The processes of the limit's solves: ``--workers``, else the CPUs available; >= 1."""
+    if args.workers is None:
+        return default_workers()
+    if args.workers < 1:
+        parser.error(f"--workers must be >= 1, got {args.workers}")
+    return int(args.workers)
 
 
 def cached(units: Sequence[LimitUnit], cache: LimitCache) -> tuple[int, int]:

@@ -28,7 +28,7 @@ import numpy as np
 
 from mr_suspension_env.evaluation import ROAD_SUITE
 
-from .limit import LIMIT_ROWS, LimitCache, add_limit_arguments, solve_limits, suite_units
+from .limit import LIMIT_ROWS, LimitCache, add_limit_arguments, limit_workers, solve_limits, suite_units
 
 
 def projection(per_solve: dict[str, list[float]], counts: dict[str, int], workers: int) -> float:
@@ -52,8 +52,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     unknown = sorted(set(roads) - set(suite))
     if unknown:
         raise SystemExit(f"unknown road {unknown}; choose from {list(suite)}")
-    if args.seeds < 1 or args.workers < 1:
-        raise SystemExit("--seeds and --workers must be >= 1")
+    if args.seeds < 1:
+        raise SystemExit(f"--seeds must be >= 1, got {args.seeds}")
+    args.workers = limit_workers(parser, args)
     cases, indices = [suite[r][1] for r in roads], [suite[r][0] for r in roads]
     units = suite_units(cases, indices, args.seeds, args.duration)
     _, figures = solve_limits(units, LimitCache(args.limit_cache), args.workers)

@@ -38,7 +38,7 @@ import numpy as np
 from mr_suspension_env import LinearDamper, PolynomialMRDamper, QuarterCarParams
 from mr_suspension_env.frequency_response import frequency_response
 
-from .limit import add_limit_arguments
+from .limit import add_limit_arguments, limit_workers
 from .paper_limit import compute_limit_gap, limit_gap_section
 from .reporting import (add_output_arguments, display_path, markdown_table, output_folder, provenance,
                         write_atomic, write_json)
@@ -312,7 +312,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     start = time.perf_counter()
     r = compute()
     rows = claims(r)
-    gap = compute_limit_gap(args.limit, args.limit_cache, args.workers)
+    gap = compute_limit_gap(args.limit, args.limit_cache, limit_workers(parser, args))
     written = figures(r, out)
     seconds = time.perf_counter() - start
     text = report(r, rows, written, seconds, limit_gap_section(gap))

@@ -58,6 +58,12 @@ def test_bad_arguments_are_refused_with_the_fix(capsys: pytest.CaptureFixture[st
     with pytest.raises(SystemExit):
         compare_policies.cli([*QUICK, "--ray-address", "auto"])
     assert "--ray-address needs --backend ray" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # the limit's --workers would be ignored by a cluster
+        compare_policies.cli([*QUICK, "--backend", "ray", "--ray-address", "auto", "--workers", "2"])
+    assert "a cluster at --ray-address has its own CPUs: drop --workers" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        compare_policies.cli([*QUICK, "--workers", "0"])
+    assert "--workers must be >= 1, got 0" in capsys.readouterr().err
 
 
 def test_processes_backend_matches_serial() -> None:
