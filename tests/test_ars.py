@@ -213,6 +213,9 @@ def test_cli_seed_study_writes_each_run_and_the_table(tmp_path):
     assert code == 0
     numbers = json.loads((tmp_path / "seeds.json").read_text())
     assert set(numbers["runs"]) == {"0", "1"} and numbers["summary"]["cases"] == list(train_ars.HELD_OUT_SUITE)
+    assert len(numbers["references"][train_ars.LIMIT_ROW]["a_w_all"]) == len(train_ars.HELD_OUT_SUITE)
+    assert len(numbers["summary"]["share_of_skyhook_to_limit_gap_per_run"]) == 2
+    assert "skyhook-to-limit gap" in (tmp_path / "seeds.md").read_text()
     for seed in (0, 1):
         folder = tmp_path / f"seed-{seed}"
         assert (folder / "TRAINING.md").is_file() and (folder / LINEAR_POLICY_FILE).is_file()
@@ -235,6 +238,29 @@ def test_shipped_linear_agents_beat_tuned_skyhook_on_held_out_roads(name):
                                rtol=1e-12)
     assert results[AGENT]["a_w_mean"] < results["skyhook"]["a_w_mean"]
     assert results[AGENT]["dlc_mean"] <= results["passive-0A"]["dlc_mean"]
+    # the limit row: the benchmark's committed offline optimum of these very realisations
+    limit, why = train_ars.benchmark_limit(train_ars.HELD_OUT_SUITE, committed["summary"]["n_seeds_per_case"],
+                                           results["skyhook"]["a_w_all"])
+    assert limit is not None, why
+    assert committed["references"][train_ars.LIMIT_ROW] == limit
+    share = (results["skyhook"]["a_w_mean"] - results[AGENT]["a_w_mean"]) / (
+        results["skyhook"]["a_w_mean"] - limit["a_w_mean"])
+    assert share == pytest.approx(committed["summary"]["share_of_skyhook_to_limit_gap_per_run"][0], rel=1e-12)
+    if name == "ars_preview":  # the preview target: at least half of the skyhook-to-limit gap
+        assert share >= 0.5
+
+
+def test_the_limit_row_is_refused_for_other_realisations(tmp_path):
+    """benchmark_limit takes the committed limit only where the committed skyhook matches the
+    seed table's exactly; otherwise it says why."""
+    skyhook = json.loads((AGENTS / "ars_default" / "SEEDS.json").read_text())["references"]["skyhook"]["a_w_all"]
+    limit, why = train_ars.benchmark_limit(train_ars.HELD_OUT_SUITE, 5, skyhook)
+    assert limit is not None and len(limit["a_w_all"]) == len(skyhook) and why == ""
+    assert np.all(np.asarray(limit["a_w_all"]) < np.asarray(skyhook))  # the optimum beats skyhook on every road
+    shifted = [a * (1 + 1e-9) for a in skyhook]
+    assert train_ars.benchmark_limit(train_ars.HELD_OUT_SUITE, 5, shifted)[1].endswith("(its skyhook differs)")
+    assert "lacks some" in train_ars.benchmark_limit(train_ars.HELD_OUT_SUITE, 6, skyhook)[1]
+    assert train_ars.benchmark_limit(train_ars.HELD_OUT_SUITE, 5, skyhook, tmp_path / "none.json")[1].startswith("no ")
 
 
 def test_linear_agents_join_the_benchmark_without_stable_baselines3(monkeypatch):
