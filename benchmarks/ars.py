@@ -36,6 +36,7 @@ from controllers.agent_action import UnitActionMapping
 from controllers.linear_agent import linear_action
 from mr_suspension_env.seeds import TRAINING_BLOCK, training_evaluation_seed, training_seed
 from mr_suspension_env.simulation import DEFAULT_OBSERVATION
+from mr_suspension_env.validation import check_bool, check_count, check_positive
 
 __all__ = ["ARSConfig", "ARSResult", "direction_scores", "ars_step", "train", "training_env",
            "observation_statistics", "evaluate_linear", "loop_throughput", "RESERVED_ARS_ENV_KWARGS"]
@@ -79,24 +80,19 @@ class ARSConfig:
 
     def __post_init__(self) -> None:
         for name in ("iterations", "directions", "top_directions", "roads_per_iteration", "eval_envs"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"ARS {name} must be an int >= 1, got {value!r}")
+            check_count(f"ARS {name}", getattr(self, name), minimum=1)
         if self.top_directions > self.directions:
             raise ValueError(f"top_directions ({self.top_directions}) must be <= directions ({self.directions})")
-        if isinstance(self.eval_every, bool) or not isinstance(self.eval_every, int) or self.eval_every < 0:
-            raise ValueError(f"eval_every must be an int >= 0 (0: no evaluation), got {self.eval_every!r}")
+        check_count("eval_every (0: no evaluation)", self.eval_every)
         for name in ("delta_std", "learning_rate", "episode_duration"):
-            if not (np.isfinite(getattr(self, name)) and getattr(self, name) > 0.0):
-                raise ValueError(f"ARS {name} must be a positive number, got {getattr(self, name)!r}")
+            check_positive(f"ARS {name}", getattr(self, name))
         reserved = sorted(set(self.env_kwargs) & set(RESERVED_ARS_ENV_KWARGS))
         if reserved:
             raise ValueError(f"env option(s) {reserved} are set by the ARS trainer (observation, episode, roads "
                              "and seeds have their own options); remove them from env_kwargs")
         object.__setattr__(self, "observation", tuple(self.observation))
         object.__setattr__(self, "env_kwargs", MappingProxyType(dict(self.env_kwargs)))
-        if not isinstance(self.common_roads, bool):
-            raise ValueError(f"common_roads must be a bool, got {self.common_roads!r}")
+        check_bool("common_roads", self.common_roads)
         if self.seeds_per_iteration > TRAINING_BLOCK:
             raise ValueError(f"an iteration needs {self.seeds_per_iteration:,} road seeds, more than a run's "
                              f"block of {TRAINING_BLOCK:,} training seeds: lower directions or roads_per_iteration")

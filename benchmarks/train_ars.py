@@ -346,7 +346,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = args.out or RUNS / "ars" / (args.preset or "agent")
     try:
         configs = {seed: config_from_args(args, seed) for seed in seeds}
-    except ValueError as error:
+    except (TypeError, ValueError) as error:
         raise SystemExit(f"mr-train-ars: {error}") from error
     multi = args.seeds is not None or args.update_reference
     folders = {seed: out / f"seed-{seed}" if multi else out for seed in seeds}

@@ -88,10 +88,11 @@ def test_every_candidate_drives_the_same_roads():
 @pytest.mark.parametrize("bad, message", [
     ({"directions": 0}, "directions"), ({"top_directions": 3, "directions": 2}, "top_directions"),
     ({"delta_std": 0.0}, "delta_std"), ({"env_kwargs": {"road": "x"}}, "set by the ARS trainer"),
-    ({"seed": -1}, "run seed"), ({"common_roads": 1}, "common_roads"),
+    ({"seed": -1}, "run seed"), ({"common_roads": 1}, "common_roads"), ({"iterations": 2.0}, "iterations"),
+    ({"eval_every": -1}, "eval_every"), ({"learning_rate": float("nan")}, "learning_rate"),
     ({"directions": 700, "common_roads": False}, "lower directions or roads_per_iteration")])
 def test_config_errors_name_the_option(bad, message):
-    with pytest.raises(ValueError, match=message):
+    with pytest.raises((TypeError, ValueError), match=message):  # TypeError: a wrong type (validation's)
         ARSConfig(**{**TINY, **bad})
     assert ARSConfig.from_json(ARSConfig(**TINY).to_json()) == ARSConfig(**TINY)
     with pytest.raises(ValueError, match="unknown ARS config"):
