@@ -476,8 +476,6 @@ class Simulation:
         continued (the same road with or without preview)."""
         return realisation.sample(0.0, self._half_step, self.task.table_rows)
 
-
-
     def _tabulate(self, car: int, road: Road | None, rng: np.random.Generator | None = None) -> None:
         """Point car ``car`` at a table column holding ``road`` (None: column 0, zeros).
 
