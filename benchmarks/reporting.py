@@ -20,7 +20,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["write_atomic", "write_csv", "write_json", "markdown_table", "provenance",
+__all__ = ["write_atomic", "fsync_replace", "write_csv", "write_json", "markdown_table", "interval_text", "provenance",
            "add_output_arguments", "output_folder", "display_path", "REPOSITORY", "RUNS"]
 
 #: The repository checkout these modules belong to (its ``results/`` holds the reference results).
@@ -43,8 +43,9 @@ def output_folder(parser: argparse.ArgumentParser, args: argparse.Namespace, nam
                   reference: str | None = None, ignore: Iterable[str] = ()) -> Path:
     """The output folder of a parsed command line: ``--out``, else ``runs/<name>``; with
     ``--update-reference`` the repository's ``reference`` (default ``results/<name>``), refused
-    (SystemExit, one line) unless every option but those in ``ignore`` (argparse dests) is at its
-    default, so that the committed reference always comes from the reference configuration."""
+    (``parser.error``: one line, exit 2) unless every option but those in ``ignore`` (argparse
+    dests) is at its default, so that the committed reference always comes from the reference
+    configuration."""
     if not args.update_reference:
         return args.out if args.out is not None else RUNS / name
     reference = reference or f"results/{name}"
@@ -53,11 +54,10 @@ def output_folder(parser: argparse.ArgumentParser, args: argparse.Namespace, nam
     changed = [key for key, value in vars(args).items() if key not in skip and value != defaults.get(key)]
     if changed:
         options = ", ".join("--" + key.replace("_", "-") for key in changed)
-        raise SystemExit(f"{parser.prog}: --update-reference rewrites the committed {reference}/, which "
-                         f"comes from the default options only; drop {options}")
+        parser.error(f"--update-reference rewrites the committed {reference}/, which comes from the default "
+                     f"options only; drop {options}")
     if not (REPOSITORY / "pyproject.toml").is_file():
-        raise SystemExit(f"{parser.prog}: --update-reference needs a checkout of the repository "
-                         f"(no pyproject.toml in {REPOSITORY})")
+        parser.error(f"--update-reference needs a checkout of the repository (no pyproject.toml in {REPOSITORY})")
     return REPOSITORY / reference
 
 
@@ -69,9 +69,23 @@ def display_path(path: Path) -> str:
         return Path(path).as_posix()
 
 
+def fsync_replace(tmp: str | Path, path: Path) -> None:
+    """Rename the written, closed file ``tmp`` onto ``path`` and flush the folder's entry, so
+    that after a crash ``path`` holds the old file or the whole new one."""
+    os.replace(tmp, path)
+    try:
+        fd = os.open(path.parent, os.O_RDONLY)
+    except OSError:  # a filesystem whose folders cannot be opened: the rename is all we have
+        return
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
 def write_atomic(path: Path, data: str | bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file and a rename, so a reader never
-    sees a half-written file and an interrupted run leaves the old file intact."""
+    """Write ``data`` to ``path`` through a temporary file, flushed to disk, and a rename, so a
+    reader never sees a half-written file and a crash leaves the old file or the whole new one."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     mode = "wb" if isinstance(data, bytes) else "w"
@@ -82,7 +96,9 @@ def write_atomic(path: Path, data: str | bytes) -> None:
     try:
         with os.fdopen(fd, mode, **({} if mode == "wb" else {"encoding": "utf-8", "newline": ""})) as handle:
             handle.write(data)
-        os.replace(tmp, path)
+            handle.flush()
+            os.fsync(handle.fileno())
+        fsync_replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
@@ -110,6 +126,18 @@ def _strict(value: Any) -> Any:
 def write_json(path: Path, payload: Any) -> None:
     """Strict JSON (NaN and inf written as null), keys sorted, atomically."""
     write_atomic(path, json.dumps(_strict(payload), indent=2, sort_keys=True, allow_nan=False) + "\n")
+
+
+def interval_text(mean: float, half: float, digits: str = ".3g", half_digits: str = ".2g") -> str:
+    """``mean ± half`` (a 95 % confidence half-width); "± 0" where every seed gives the same
+    number (a deterministic road), "± n/a" where there is no interval (one seed), "n/a" for no mean."""
+    if not math.isfinite(mean):
+        return "n/a"
+    if not math.isfinite(half):
+        return f"{mean:{digits}} ± n/a"
+    if half <= 1e-9 * max(abs(mean), 1e-12):
+        return f"{mean:{digits}} ± 0"
+    return f"{mean:{digits}} ± {half:{half_digits}}"
 
 
 def markdown_table(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> str:

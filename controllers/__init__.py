@@ -18,16 +18,16 @@ extra). ``SB3AgentPolicy`` wraps a trained Stable-Baselines3 agent (``agents/``)
 
 from __future__ import annotations
 
-from .add import ADDController
-from .base import Controller, EnvDescription, check_gain, describe_env
-from .groundhook import DEFAULT_GROUNDHOOK_C_GND, GroundhookController
-from .hybrid import DEFAULT_HYBRID_ALPHA, DEFAULT_HYBRID_GAIN, HybridController
-from .lqr import DEFAULT_LQR_WEIGHTS, ClippedLQRController, LQRDesign, lqr_design
-from .mpc import MPCController
-from .open_loop import OpenLoopPolicy
-from .preview_lqr import PreviewLQRController
-from .passive import DEFAULT_PASSIVE_CURRENT, PassiveController
-from .sensitivity import (
+from controllers.add import ADDController
+from controllers.base import Controller, EnvDescription, check_gain, describe_env
+from controllers.groundhook import DEFAULT_GROUNDHOOK_C_GND, GroundhookController
+from controllers.hybrid import DEFAULT_HYBRID_ALPHA, DEFAULT_HYBRID_GAIN, HybridController
+from controllers.lqr import DEFAULT_LQR_WEIGHTS, ClippedLQRController, LQRDesign, lqr_design
+from controllers.mpc import MPCController
+from controllers.open_loop import OpenLoopPolicy
+from controllers.preview_lqr import PreviewLQRController
+from controllers.passive import DEFAULT_PASSIVE_CURRENT, PassiveController
+from controllers.sensitivity import (
     DEFAULT_SENSITIVITY_LEAK,
     DEFAULT_SENSITIVITY_MU1,
     DEFAULT_SENSITIVITY_MU2,
@@ -40,8 +40,8 @@ from .sensitivity import (
     sensitivity_equilibrium,
     sensitivity_step,
 )
-from .sh_add import DEFAULT_SH_ADD_ALPHA, SHADDController
-from .skyhook import DEFAULT_SKYHOOK_C_SKY, PAPER_SKYHOOK_C_SKY, SkyhookController
+from controllers.sh_add import DEFAULT_SH_ADD_ALPHA, SHADDController
+from controllers.skyhook import DEFAULT_SKYHOOK_C_SKY, PAPER_SKYHOOK_C_SKY, SkyhookController
 
 __all__ = [
     "Controller", "EnvDescription", "describe_env", "check_gain",
@@ -62,12 +62,11 @@ CONTROLLERS = {cls.__name__: cls for cls in (
     PassiveController, SkyhookController, SensitivityController, GroundhookController,
     HybridController, ADDController, SHADDController, ClippedLQRController)}
 __all__.append("CONTROLLERS")
-from . import registry  # noqa: E402  (the named controllers: controllers.registry.get(name))
+from controllers import registry  # noqa: E402  (the named controllers: controllers.registry.get(name))
 
-# The SB3 agent as a policy of the same API (stable-baselines3 is imported only when an agent
-# is loaded: install the "rl" extra for it).
-from .sb3_agent import SB3AgentPolicy  # noqa: E402, F401  (in __all__)
-# A linear agent (``mr-train-ars``) needs numpy only; ``load_agent`` opens either kind of folder.
-from .linear_agent import LinearAgentPolicy, load_agent  # noqa: E402, F401  (in __all__)
+# Trained agents as policies of the same API: a linear agent (``mr-train-ars``) needs numpy only;
+# an SB3 agent imports stable-baselines3 when it is loaded (the "rl" extra). ``load_agent`` opens
+# either kind of folder.
+from controllers.agents import LinearAgentPolicy, SB3AgentPolicy, load_agent  # noqa: E402, F401  (in __all__)
 
 __all__ += ["SB3AgentPolicy", "LinearAgentPolicy", "load_agent"]

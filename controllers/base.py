@@ -48,7 +48,7 @@ from mr_suspension_env.params import QuarterCarParams
 from mr_suspension_env.validation import check_nonnegative, check_positive, check_real
 
 __all__ = ["Controller", "EnvDescription", "describe_env", "check_gain", "check_choice",
-           "check_observations"]
+           "check_observations", "observation_names_of"]
 
 _DESCRIPTION_FIELDS = ("observation_names", "control_dt", "damper", "params")
 
@@ -127,6 +127,24 @@ def describe_env(env: Any) -> EnvDescription:
         f"cannot read the public description ({', '.join(_DESCRIPTION_FIELDS)}) from "
         f"{type(env).__name__}: pass an MRQuarterCar env (wrapped or not, single or vector), an SB3 "
         f"VecEnv of them, or an EnvDescription")
+
+
+def observation_names_of(env: Any) -> tuple[str, ...]:
+    """``observation_names`` of a Gymnasium env or vector env (through ``unwrapped``), an SB3
+    ``VecEnv`` (``get_attr``), or any object that has the attribute."""
+    base = getattr(env, "unwrapped", env)
+    for candidate in (base, env):
+        names = getattr(candidate, "observation_names", None)
+        if names is not None:
+            return tuple(names)
+    get_attr = getattr(env, "get_attr", None)
+    if callable(get_attr):
+        try:
+            return tuple(get_attr("observation_names", indices=[0])[0])
+        except AttributeError:
+            pass
+    raise TypeError(f"cannot read observation_names from {type(env).__name__}: pass an MRQuarterCar env "
+                    "(wrapped or not, single or vector) or an SB3 VecEnv of them")
 
 
 def check_gain(name: str, value: object, *, positive: bool = False, nonnegative: bool = True,

@@ -11,7 +11,7 @@ from .base import Controller, check_choice, check_gain
 
 __all__ = ["GroundhookController", "DEFAULT_GROUNDHOOK_C_GND", "GROUNDHOOK_MODES"]
 
-#: Default c_gnd [N s/m], tuned by `python -m benchmarks.tune_controllers` (results/tuning/tuning.md: best a_w with DLC <= passive 0 A on the training roads). (Groundhook serves road holding: no c_gnd beats passive
+#: Default c_gnd [N s/m], tuned by `python -m benchmarks.tuning` (results/tuning/tuning.md: best a_w with DLC <= passive 0 A on the training roads). (Groundhook serves road holding: no c_gnd beats passive
 #: 0 A on comfort; this is the best a_w among the gains that keep the DLC constraint.)
 DEFAULT_GROUNDHOOK_C_GND = 1000.0
 GROUNDHOOK_MODES = ("continuous", "on_off")

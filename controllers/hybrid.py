@@ -11,7 +11,7 @@ from .base import Controller, check_gain
 
 __all__ = ["HybridController", "DEFAULT_HYBRID_GAIN", "DEFAULT_HYBRID_ALPHA"]
 
-#: Default G [N s/m] and alpha, tuned by `python -m benchmarks.tune_controllers` (results/tuning/tuning.md: best a_w with DLC <= passive 0 A on the training roads). The optimum is alpha = 1 (pure skyhook): on comfort the
+#: Default G [N s/m] and alpha, tuned by `python -m benchmarks.tuning` (results/tuning/tuning.md: best a_w with DLC <= passive 0 A on the training roads). The optimum is alpha = 1 (pure skyhook): on comfort the
 #: groundhook share never pays on these roads.
 DEFAULT_HYBRID_GAIN = 4000.0
 DEFAULT_HYBRID_ALPHA = 1.0

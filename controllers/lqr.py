@@ -26,7 +26,7 @@ LQR_STATE_NAMES = ("deflection", "body_vel", "tire_deflection", "wheel_vel")
 #:   J = integral of  body_acc z_s''^2 + deflection (z_s - z_u)^2 + tire_deflection (z_u - z_r)^2
 #:                    + force u^2  dt
 #: body_acc is fixed at 1 and force at 0 (z_s''^2 already penalises u through u / m_s, so R > 0
-#: without it); deflection and tire_deflection are tuned by `python -m benchmarks.tune_controllers`
+#: without it); deflection and tire_deflection are tuned by `python -m benchmarks.tuning`
 #: (results/tuning/tuning.md: best a_w with DLC <= passive 0 A on the training roads). a_w is
 #: flat below tire_deflection ~ 100 / m^2, so the grid's edge, 1, is as good as any smaller value.
 DEFAULT_LQR_WEIGHTS: Mapping[str, float] = MappingProxyType(

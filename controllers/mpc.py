@@ -9,6 +9,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from mr_suspension_env.optimal import DEFAULT_SOLVER_OPTIONS, WindowProblem, casadi_model, rollout
+from mr_suspension_env.roads import FilteredNoiseRoad
+from mr_suspension_env.simulation import make_task
+
 from .base import Controller, check_choice, check_gain
 
 __all__ = ["MPCController"]
@@ -40,9 +44,6 @@ class MPCController(Controller):
     def __init__(self, env: Any, *, horizon: float | None = None, objective: str = "body_acc_rms",
                  solver_options: Mapping[str, Any] | None = None) -> None:
         super().__init__(env)
-        from mr_suspension_env.optimal import DEFAULT_SOLVER_OPTIONS, WindowProblem, casadi_model
-        from mr_suspension_env.simulation import make_task
-
         self.objective = check_choice("objective", objective, ("body_acc_rms", "body_acc_wk_rms"))
         offsets = np.asarray(self.preview_offsets, dtype=np.float64)
         if offsets.size == 0:
@@ -87,16 +88,12 @@ class MPCController(Controller):
         """The horizon's road as the model takes it: per period, the heights then the velocities
         at its 2 substeps + 1 half-steps, the cubic Hermite interpolant of the preview
         (``FilteredNoiseRoad``: exact at the points, its velocity the exact derivative)."""
-        from mr_suspension_env.roads import FilteredNoiseRoad
-
         n, n_sub, h = self.n_periods, self._n_sub, 0.5 * self._sim_dt
         z, v = FilteredNoiseRoad(heights, velocities, self._spacing).sample(0.0, h, 2 * n_sub * n + 1)
         index = 2 * n_sub * np.arange(n)[None, :] + np.arange(2 * n_sub + 1)[:, None]
         return np.vstack([z[index], v[index]])
 
     def _currents(self, columns: dict[str, NDArray[np.float64]]) -> NDArray[np.float64]:
-        from mr_suspension_env.optimal import rollout
-
         n = columns["body_pos"].size
         assert self._fresh is not None
         out = np.empty(n)

@@ -21,16 +21,16 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
-from .add import ADDController
-from .groundhook import GroundhookController
-from .hybrid import HybridController
-from .lqr import DEFAULT_LQR_WEIGHTS, ClippedLQRController
-from .mpc import MPCController
-from .passive import PassiveController
-from .preview_lqr import PreviewLQRController
-from .sensitivity import PAPER_SENSITIVITY_MU1, PAPER_SENSITIVITY_MU2, SensitivityController
-from .sh_add import SHADDController
-from .skyhook import PAPER_SKYHOOK_C_SKY, SkyhookController
+from controllers.add import ADDController
+from controllers.groundhook import GroundhookController
+from controllers.hybrid import HybridController
+from controllers.lqr import DEFAULT_LQR_WEIGHTS, ClippedLQRController
+from controllers.mpc import MPCController
+from controllers.passive import PassiveController
+from controllers.preview_lqr import PreviewLQRController
+from controllers.sensitivity import PAPER_SENSITIVITY_MU1, PAPER_SENSITIVITY_MU2, SensitivityController
+from controllers.sh_add import SHADDController
+from controllers.skyhook import PAPER_SKYHOOK_C_SKY, SkyhookController
 
 __all__ = ["ControllerSpec", "PolicyFactory", "REGISTRY", "register", "get", "names", "factory",
            "CLASSICAL"]

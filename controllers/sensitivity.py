@@ -43,7 +43,7 @@ __all__ = [
 PAPER_SENSITIVITY_MU1 = 0.5
 #: mu_2 of the paper's comparison (Fig. 10) [A/m]: I' = mu2 z_s'.
 PAPER_SENSITIVITY_MU2 = 25.0
-#: Defaults, tuned by `python -m benchmarks.tune_controllers` (results/tuning/tuning.md: best a_w with DLC <= passive 0 A on the training roads), over mu1 > 0 (mu1 = mu2 = 0 switches the law off). No gain pair
+#: Defaults, tuned by `python -m benchmarks.tuning` (results/tuning/tuning.md: best a_w with DLC <= passive 0 A on the training roads), over mu1 > 0 (mu1 = mu2 = 0 switches the law off). No gain pair
 #: beats passive 0 A on comfort there (best: a_w 1.02 x passive 0 A, DLC 0.95 x).
 DEFAULT_SENSITIVITY_MU1 = 0.5
 DEFAULT_SENSITIVITY_MU2 = 0.0

@@ -14,7 +14,7 @@ __all__ = ["SHADDController", "DEFAULT_SH_ADD_ALPHA"]
 #: Default alpha [s]: SH-ADD switches from skyhook to ADD near omega = 1/alpha. A first choice:
 #: the geometric mean of the body (1.19 Hz) and wheel-hop (10.98 Hz) frequencies of Table 1,
 #: 3.61 Hz = 22.7 rad/s, i.e. alpha = 1/22.7 = 0.044 s; to be tuned.
-#: Tuned: tuned by `python -m benchmarks.tune_controllers` (results/tuning/tuning.md: best a_w with DLC <= passive 0 A on the training roads).
+#: Tuned: tuned by `python -m benchmarks.tuning` (results/tuning/tuning.md: best a_w with DLC <= passive 0 A on the training roads).
 DEFAULT_SH_ADD_ALPHA = 0.6
 
 

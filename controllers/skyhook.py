@@ -13,7 +13,7 @@ __all__ = ["SkyhookController", "PAPER_SKYHOOK_C_SKY", "DEFAULT_SKYHOOK_C_SKY", 
 
 #: c_sky of the paper's comparison (Section 5, Fig. 10) [N s/m].
 PAPER_SKYHOOK_C_SKY = 1500.0
-#: Default c_sky [N s/m], tuned by `python -m benchmarks.tune_controllers` (results/tuning/tuning.md: best a_w with DLC <= passive 0 A on the training roads).
+#: Default c_sky [N s/m], tuned by `python -m benchmarks.tuning` (results/tuning/tuning.md: best a_w with DLC <= passive 0 A on the training roads).
 DEFAULT_SKYHOOK_C_SKY = 3000.0
 SKYHOOK_MODES = ("continuous", "on_off")
 

@@ -17,7 +17,8 @@ from .roads import ISO8608, Bump, Chirp, FromSamples, Road, Sine, Step, make_roa
 
 __version__ = "0.1.0"
 
-from .env import ENV_ID  # noqa: E402
+from .env import ENV_ID, MRQuarterCarEnv  # noqa: E402
+from .vector_env import MRQuarterCarVectorEnv  # noqa: E402
 
 __all__ = [
     "ENV_ID", "make", "MRQuarterCarEnv", "MRQuarterCarVectorEnv",
@@ -40,11 +41,3 @@ def make(**kwargs: Any) -> gym.Env:
     return gym.make(ENV_ID, **kwargs)
 
 
-def __getattr__(name: str) -> Any:  # the envs import gymnasium spaces: load them on first use
-    if name == "MRQuarterCarEnv":
-        from .env import MRQuarterCarEnv
-        return MRQuarterCarEnv
-    if name == "MRQuarterCarVectorEnv":
-        from .vector_env import MRQuarterCarVectorEnv
-        return MRQuarterCarVectorEnv
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

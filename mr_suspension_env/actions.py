@@ -24,6 +24,8 @@ __all__ = ["check_commands", "check_command", "actions_to_commands", "action_to_
            "action_bounds"]
 
 _RATE = SIGNAL_INDEX["deflection_rate"]
+#: Action dtypes the compiled clip takes as they are (any other real dtype is converted first).
+_KERNEL_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
 
 
 def action_bounds(task: SuspensionTask) -> tuple[float, float]:
@@ -57,11 +59,8 @@ def check_commands(action: object, max_current: float, out: NDArray[np.float64],
     float32 image of a bound is in range). NaN/inf, a non-numeric dtype or a wrong shape raise
     ValueError (``out`` is then unchanged)."""
     n = out.size
-    if not (isinstance(action, np.ndarray) and action.dtype.kind == "f"):
-        try:
-            action = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError) as error:
-            raise ValueError(f"actions must be numeric, got {action!r}") from error
+    if not (isinstance(action, np.ndarray) and action.dtype in _KERNEL_DTYPES):
+        action = _real_array("actions", action)
     if action.shape != (n, 1):
         raise ValueError(f"actions must have shape {(n, 1)}, got {action.shape}")
     values = np.empty(n)
@@ -87,15 +86,28 @@ def check_command(action: object, max_current: float) -> tuple[float, bool]:
     return value, False
 
 
+def _real_array(name: str, action: object) -> NDArray[np.float64]:
+    """``action`` as a float64 array if it holds real numbers (any int or float dtype, float16
+    included); a complex, boolean, string or object action raises TypeError."""
+    array = action if isinstance(action, np.ndarray) else None
+    if array is None:
+        try:
+            array = np.asarray(action)
+        except ValueError as error:  # ragged nested sequences
+            raise ValueError(f"{name} must be a rectangular numeric array, got {action!r}") from error
+    if array.dtype.kind not in "iuf":
+        hint = " (pass its real part)" if array.dtype.kind == "c" else ""
+        raise TypeError(f"{name} must be real numbers, got dtype {array.dtype}{hint}: {action!r}")
+    return array.astype(np.float64, copy=False)
+
+
 def _single_value(action: object) -> float:
-    """The single env's action as a float: shape (1,), finite, else ValueError."""
+    """The single env's action as a float: shape (1,), finite, else ValueError (TypeError for a
+    complex, boolean or non-numeric action)."""
     if isinstance(action, np.ndarray) and action.shape == (1,) and action.dtype.kind in "fiu":
         value = float(action[0])
     else:
-        try:
-            array = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError) as error:
-            raise ValueError(f"action must be numeric, got {action!r}") from error
+        array = _real_array("action", action)
         if array.shape != (1,):
             raise ValueError(f"action must have shape (1,), got {array.shape}")
         value = float(array[0])

@@ -2,6 +2,12 @@
 
 from __future__ import annotations
 
+import sys
+
+if not __package__:  # run by path: the package's relative imports need the package
+    print("run it as `mr-demo` or `python -m mr_suspension_env.demo`", file=sys.stderr)
+    raise SystemExit(2)
+
 import argparse
 from collections.abc import Sequence
 

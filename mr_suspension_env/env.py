@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -150,8 +151,10 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
 
     def __init__(self, *, render_mode: str | None = None, **task: Any) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']} "
-                             f"(no 'human' window: record rgb_array frames), got {render_mode!r}")
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got "
+                             f"{render_mode!r}; the env draws frames only (there is no native 'human' window): "
+                             "gym.make(..., render_mode='human') shows them through Gymnasium's HumanRendering "
+                             "wrapper (needs pygame)")
         if "road" in task and task["road"] is not None and not isinstance(task["road"], (Road, str)):
             raise TypeError(f"road must be a Road or a road name, got {task['road']!r}")
         self.task = make_task(**task)
@@ -174,6 +177,8 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
               ) -> tuple[NDArray[np.float32], dict[str, Any]]:
         """Start an episode on a new road realisation. ``options={"road": Road or name}`` drives
         this episode on another road profile; other option keys raise ``ValueError``."""
+        if options is not None and not isinstance(options, Mapping):
+            raise TypeError(f"options must be a mapping (e.g. {{'road': 'iso-D'}}) or None, got {options!r}")
         super().reset(seed=seed)
         road = None
         if options:

@@ -20,17 +20,12 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from .roads import ISO8608, Bump, Chirp, Road
-from .seeds import EVALUATION_SEED_BASE, TRAINING_SEED_LIMIT, evaluation_seed
+from .suites import ROAD_SUITE, RoadCase
+from .seeds import evaluation_seed
+from .vector_env import MRQuarterCarVectorEnv
 
 __all__ = [
     "Policy",
-    "RoadCase",
-    "ROAD_SUITE",
-    "QUICK_SUITE",
-    "EVALUATION_SEED_BASE",
-    "TRAINING_SEED_LIMIT",
-    "evaluation_seed",
     "EvaluationResult",
     "evaluate_policy_on_suite",
     "summarise",
@@ -42,46 +37,6 @@ class Policy(Protocol):
     def predict(self, observation: NDArray[np.float32], state: Any = None,
                 episode_start: NDArray[np.bool_] | None = None,
                 deterministic: bool = True) -> tuple[NDArray[np.float32], Any]: ...
-
-
-@dataclass(frozen=True)
-class RoadCase:
-    """A named road of the benchmark suite. ``random`` cases get a new realisation per seed."""
-
-    name: str
-    road: Road
-    description: str
-
-    @property
-    def random(self) -> bool:
-        return self.road.is_random
-
-
-def _iso_cases() -> list[RoadCase]:
-    cases = []
-    for road_class in "ABCDE":
-        for kmh in (36, 72, 108):
-            cases.append(RoadCase(f"iso-{road_class}-{kmh}", ISO8608(road_class, speed=kmh / 3.6),
-                                  f"ISO 8608 class {road_class} at {kmh} km/h"))
-    return cases
-
-
-#: The benchmark suite: ISO 8608 classes A-E at 36, 72 and 108 km/h; a 50 mm and a 100 mm bump
-#: (1 - cos, 0.5 m long, 36 km/h); a 50 mm pothole (0.3 m, 36 km/h); a 10 mm chirp 0.5-20 Hz.
-ROAD_SUITE: tuple[RoadCase, ...] = (
-    *_iso_cases(),
-    RoadCase("bump-50mm", Bump(height=0.05, length=0.5, speed=10.0, start_distance=10.0),
-             "50 mm (1 - cos) bump, 0.5 m long, at 36 km/h"),
-    RoadCase("bump-100mm", Bump(height=0.10, length=0.5, speed=10.0, start_distance=10.0),
-             "100 mm (1 - cos) bump, 0.5 m long, at 36 km/h"),
-    RoadCase("pothole-50mm", Bump(height=-0.05, length=0.3, speed=10.0, start_distance=10.0),
-             "50 mm deep (1 - cos) pothole, 0.3 m long, at 36 km/h"),
-    RoadCase("chirp", Chirp(amplitude=0.01, f_start=0.5, f_end=20.0, sweep_time=10.0),
-             "10 mm logarithmic chirp, 0.5 to 20 Hz over 10 s"),
-)
-ROAD_CASES: dict[str, RoadCase] = {case.name: case for case in ROAD_SUITE}
-#: A small suite for smoke runs.
-QUICK_SUITE: tuple[RoadCase, ...] = tuple(ROAD_CASES[name] for name in ("iso-C-72", "bump-50mm"))
 
 
 @dataclass
@@ -112,8 +67,6 @@ def evaluate_policy_on_suite(make_policy: Callable[[Any], Policy], *, name: str,
     array (n_cases, n_seeds)) gives them, e.g. training seeds for tuning. ``record`` names
     per-step info signals to keep (RECORD_KEYS).
     """
-    from .vector_env import MRQuarterCarVectorEnv  # gymnasium only when evaluating
-
     if n_seeds < 1:
         raise ValueError(f"n_seeds must be >= 1, got {n_seeds}")
     record = tuple(record)
@@ -161,14 +114,14 @@ def evaluate_policy_on_suite(make_policy: Callable[[Any], Policy], *, name: str,
 
 def summarise(values: NDArray[np.float64], confidence: float = 0.95) -> tuple[float, float]:
     """Mean and half-width of the Student-t confidence interval of the mean over the last axis
-    (0 for one sample)."""
+    (NaN for one sample: no interval)."""
     from scipy import stats
 
     values = np.asarray(values, dtype=np.float64)
     n = values.shape[-1]
     mean = float(values.mean(axis=-1)) if values.ndim == 1 else values.mean(axis=-1)
     if n < 2:
-        return mean, 0.0 * mean
+        return mean, math.nan * np.ones_like(mean) if np.ndim(mean) else math.nan
     sem = values.std(axis=-1, ddof=1) / math.sqrt(n)
     half = stats.t.ppf(0.5 + confidence / 2, n - 1) * sem
     return mean, (float(half) if np.ndim(half) == 0 else half)

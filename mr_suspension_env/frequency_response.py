@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .roads import Sine
+from .vector_env import MRQuarterCarVectorEnv
 
 __all__ = ["frequency_response", "first_harmonic"]
 
@@ -37,8 +38,6 @@ def frequency_response(make_policy: Callable[[Any], Any], frequencies: Sequence[
     ``env_kwargs`` go to the vector env (e.g. ``control_dt``, ``params``, ``damper``); its
     duration is settle + measure. The policy sees one batch of len(amplitudes) x len(frequencies).
     """
-    from .vector_env import MRQuarterCarVectorEnv
-
     frequencies = np.asarray(frequencies, dtype=np.float64)
     amplitudes = np.asarray(amplitudes, dtype=np.float64)
     if frequencies.ndim != 1 or amplitudes.ndim != 1 or not len(frequencies) or not len(amplitudes):

@@ -336,15 +336,17 @@ def advance_block(plant: Plant, cars: Cars, streams: Streams, lo: int, hi: int) 
         r2 = -plant.weights[2] * (returns[3, i] * inv_sub)
         r3 = -plant.weights[3] * (returns[4, i] * inv_sub)
         r4 = -plant.weights[4] * (returns[5, i] * inv_sub)
-        returns[0, i] = r0 + r1 + r2 + r3 + r4 if on else 0.0
+        total = r0 + r1 + r2 + r3 + r4
+        returns[0, i] = total if on else 0.0
         returns[1, i] = r0 if on else 0.0
         returns[2, i] = r1 if on else 0.0
         returns[3, i] = r2 if on else 0.0
         returns[4, i] = r3 if on else 0.0
         returns[5, i] = r4 if on else 0.0
+        # a non-finite state, or a finite one whose weighted cost overflows, ends the episode
         finite = (math.isfinite(state[0, i]) & math.isfinite(state[1, i])
                   & math.isfinite(state[2, i]) & math.isfinite(state[3, i])
-                  & math.isfinite(state[4, i]))
+                  & math.isfinite(state[4, i]) & math.isfinite(total))
         done = period[i] + 1
         flags[0, i] = (not finite) if on else False
         flags[1, i] = (finite & (done >= plant.max_periods)) if on else False

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
@@ -50,8 +50,6 @@ __all__ = [
     "optimal_currents",
     "evaluate_currents",
     "road_samples_for",
-    "policy_currents",
-    "replay",
     "DEFAULT_SOLVER_OPTIONS",
 ]
 
@@ -606,51 +604,3 @@ def optimal_currents(task: SuspensionTask | Mapping[str, Any], road_samples: Arr
         metrics=_metrics(scorer, sums, deflections), status=failed[0] if failed else statuses[-1][0],
         success=not failed, iterations=iterations, constraint_violation=violation,
         wall_time=time.perf_counter() - started, windows=len(statuses))
-
-
-# ----------------------------------------------------------------------------- through the env
-
-def _env(task: SuspensionTask, road: Road | str | None) -> Any:
-    """An MRQuarterCarEnv on the task's settings, driving ``road`` (default the task's)."""
-    from .env import MRQuarterCarEnv
-
-    return MRQuarterCarEnv(params=task.params, damper=task.damper,
-                           road=task.road_for(0) if road is None else road, sim_dt=task.sim_dt,
-                           control_dt=task.control_dt, duration=task.duration,
-                           observation=task.observation, reward_weights=task.reward_weights)
-
-
-def _episode(env: Any, seed: int | None, policy: Any) -> tuple[NDArray[np.float64], dict[str, Any]]:
-    """Run one episode of ``policy`` from ``reset(seed=seed)``: the applied currents [A] and the
-    episode metrics."""
-    observation, _ = env.reset(seed=seed)
-    applied: list[float] = []
-    start = True
-    while True:
-        action, _ = policy.predict(observation, episode_start=start, deterministic=True)
-        start = False
-        observation, _, terminated, truncated, info = env.step(action)
-        applied.append(info["current"])
-        if terminated or truncated:
-            return np.array(applied), info["episode_metrics"]
-
-
-def policy_currents(task: SuspensionTask | Mapping[str, Any], road: Road | str | None,
-                    seed: int | None, make_policy: Callable[[Any], Any]
-                    ) -> tuple[NDArray[np.float64], dict[str, Any]]:
-    """The currents [A] a policy applies on the road of ``reset(seed=seed)`` and its episode
-    metrics: a warm start from a classical law, e.g. ``make_policy=SkyhookController``."""
-    task = _task(task)
-    env = _env(task, road)
-    return _episode(env, seed, make_policy(env))
-
-
-def replay(task: SuspensionTask | Mapping[str, Any], road: Road | str | None, seed: int | None,
-           currents: ArrayLike) -> dict[str, Any]:
-    """The env's episode metrics of ``currents`` (n_steps,) [A] played open loop
-    (``controllers.OpenLoopPolicy``) on the road of ``reset(seed=seed)``."""
-    from controllers.open_loop import OpenLoopPolicy
-
-    task = task if isinstance(task, SuspensionTask) else make_task(**task)
-    env = _env(task, road)
-    return _episode(env, seed, OpenLoopPolicy(env, currents))[1]

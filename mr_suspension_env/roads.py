@@ -155,6 +155,13 @@ class Road(abc.ABC):
 
     is_random: ClassVar[bool]
 
+    @property
+    def bandwidth(self) -> float | None:
+        """The highest temporal frequency [Hz] with significant content (None: unbounded by
+        design, e.g. a true step); a sampler must resolve it (the env warns when its half-step
+        grid cannot)."""
+        return None
+
     @abc.abstractmethod
     def realise(self, rng: np.random.Generator | None, duration: float,
                 sample_interval: float | None = None) -> RoadRealisation:
@@ -207,6 +214,11 @@ class Sine(_DeterministicRoad):
 
     def __post_init__(self) -> None:
         _set_floats(self, {"amplitude": check_nonnegative, "frequency": check_positive, "phase": check_real})
+
+    @property
+    def bandwidth(self) -> float:
+        """The sine's frequency [Hz]."""
+        return self.frequency
 
     def height(self, t: ArrayLike) -> np.ndarray:
         return self.amplitude * np.sin(TWO_PI * self.frequency * _times(t) + self.phase)
@@ -270,6 +282,11 @@ class Chirp(_DeterministicRoad):
             cycles = f0 * big_t / log_ratio * np.expm1(log_ratio * ts / big_t)
         cycles = cycles + freq * (t - ts)  # constant frequency outside [0, T]
         return TWO_PI * cycles, TWO_PI * freq
+
+    @property
+    def bandwidth(self) -> float:
+        """The sweep's highest frequency [Hz]."""
+        return max(self.f_start, self.f_end)
 
     def height(self, t: ArrayLike) -> np.ndarray:
         theta, _ = self._phase_and_rate(t)
@@ -335,6 +352,11 @@ class Bump(_DeterministicRoad):
         angle = TWO_PI * (self.speed * _times(t) - self.start_distance) / self.length
         return angle, (angle >= 0.0) & (angle <= TWO_PI)
 
+    @property
+    def bandwidth(self) -> float:
+        """2 / T [Hz], T = length / speed the bump's duration: the main lobe of a (1 - cos) pulse."""
+        return 2.0 * self.speed / self.length
+
     def height(self, t: ArrayLike) -> np.ndarray:
         angle, inside = self._angle_inside(t)
         return np.where(inside, 0.5 * self.peak_height * (1.0 - np.cos(angle)), 0.0)
@@ -378,6 +400,12 @@ class Step(_DeterministicRoad):
     def __repr__(self) -> str:
         return (f"Step(height={self.step_height!r}, time={self.time!r}, "
                 f"rise_time={self.rise_time!r})")
+
+    @property
+    def bandwidth(self) -> float | None:
+        """2 / R [Hz] for a ramp of rise time R (a half-cosine); None for a true step (R = 0),
+        a discontinuity by design."""
+        return 2.0 / self.rise_time if self.rise_time > 0.0 else None
 
     def height(self, t: ArrayLike) -> np.ndarray:
         t = _times(t)
@@ -712,6 +740,11 @@ class ISO8608(Road):
         return ISO8608_CLASS_GD[self.road_class]
 
     @property
+    def bandwidth(self) -> float:
+        """n_max V [Hz], the top of the ISO band (the shaping filter rolls off above it)."""
+        return self.n_max * self.speed
+
+    @property
     def frequency_band(self) -> tuple[float, float]:
         """Temporal band (n_min V, n_max V) [Hz]."""
         return self.n_min * self.speed, self.n_max * self.speed
@@ -933,8 +966,9 @@ class FromSamples(_DeterministicRoad):
                  delimiter: str | None = ",") -> FromSamples:
         """Read a profile from a text file of two columns: distance [m], height [m].
 
-        Blank lines and lines starting with "#" are ignored; a non-numeric first line is taken
-        as a header and skipped. ``delimiter`` None splits on whitespace.
+        Blank lines and lines starting with "#" are ignored; a first line of two non-numeric
+        fields is taken as a header (column names) and skipped. ``delimiter`` None splits on
+        whitespace.
 
         Raises
         ------
@@ -953,9 +987,11 @@ class FromSamples(_DeterministicRoad):
             try:
                 values = [float(item) for item in fields]
             except ValueError:
-                if position == 0:
-                    continue  # header line
-                raise ValueError(f"{path}: line {number}: not numeric: {line!r}") from None
+                if position == 0 and len(fields) == 2 and not any(_is_number(item) for item in fields):
+                    continue  # the header: two column names
+                what = ("is neither two numbers nor a header of two column names" if position == 0
+                        else "is not numeric")
+                raise ValueError(f"{path}: line {number} {what} (delimiter {delimiter!r}): {line!r}") from None
             if len(values) != 2:
                 raise ValueError(f"{path}: line {number}: expected 2 columns (distance, height), "
                                  f"got {len(values)}: {line!r}")
@@ -982,6 +1018,11 @@ class FromSamples(_DeterministicRoad):
         # rebuild through __init__ so that unpickled arrays are read-only again
         return type(self), (self.distance, self.heights, self.speed)
 
+    @property
+    def bandwidth(self) -> float:
+        """V / (2 dx) [Hz], the Nyquist frequency of the closest samples (dx the smallest spacing)."""
+        return self.speed / (2.0 * float(np.min(np.diff(self.distance))))
+
     def height(self, t: ArrayLike) -> np.ndarray:
         return np.interp(self.speed * _times(t), self.distance, self.heights)
 
@@ -991,6 +1032,14 @@ class FromSamples(_DeterministicRoad):
         inside = (segment >= 0) & (segment < self.distance.size - 1)
         slopes = self._slopes[np.clip(segment, 0, self.distance.size - 2)]
         return np.where(inside, slopes * self.speed, 0.0)
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 # ----------------------------------------------------------------------------- shortcuts

@@ -10,6 +10,7 @@ No gymnasium import here: the physics and the task are testable without it.
 from __future__ import annotations
 
 import hashlib
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -17,13 +18,14 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy import signal
 
 from .damper import Damper, PolynomialMRDamper
 from .dynamics import (COST_NAMES, N_COSTS, SIGNAL_INDEX, SIGNAL_NAMES,
                        QuarterCarModel, physics_substeps)
 from .kernel import (N_TOTALS, N_WK_SECTIONS, PREVIEW_ROW, WK_ROW, Cars, Plant, Streams, advance,
                      compiled_block, observe, start_preview)
-from .metrics import wk_bilinear_sos
+from .metrics import wk_bilinear_sos, wk_response
 from .road_filter import N_FILTER_COEFFS
 from .params import QuarterCarParams, check_nonnegative, check_positive
 from .validation import check_count
@@ -146,6 +148,7 @@ class SuspensionTask:
     n_steps: int = field(init=False, repr=False, compare=False)
     observation_index: NDArray[np.intp] = field(init=False, repr=False, compare=False)
     weights: NDArray[np.float64] = field(init=False, repr=False, compare=False)
+    wk_sections: NDArray[np.float64] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -182,6 +185,20 @@ class SuspensionTask:
         weights = np.array([self.reward_weights[k] for k in COST_NAMES])
         weights.setflags(write=False)
         set_(self, "weights", weights)
+        set_(self, "wk_sections", _wk_sections(self.sim_dt))
+        self._warn_aliased_roads()
+
+    def _warn_aliased_roads(self) -> None:
+        """Warn of roads whose content lies above the Nyquist rate 1 / sim_dt of the half-step
+        grid on which RK4 reads them (it would be aliased)."""
+        nyquist = 1.0 / self.sim_dt
+        roads = self.road if isinstance(self.road, tuple) else (self.road,)
+        for road in dict.fromkeys(roads):
+            bandwidth = road.bandwidth
+            if bandwidth is not None and bandwidth > nyquist:
+                warnings.warn(f"the road {road!r} has content up to {bandwidth:.4g} Hz, above the Nyquist rate "
+                              f"{nyquist:.4g} Hz of the half-step grid sim_dt / 2 on which the car meets it: "
+                              "it is aliased; lower sim_dt or smooth the road", UserWarning, stacklevel=4)
 
     @staticmethod
     def _check_observation(observation: Sequence[str]) -> tuple[str, ...]:
@@ -259,12 +276,13 @@ class SuspensionTask:
                     f"observation_noise must hold one std per observation name ({len(self.observation)}) "
                     f"or per entry ({per_entry}), got shape {np.shape(noise)}")
             if len(noise) == per_entry:
-                return tuple(check_nonnegative(f"observation_noise[{k}]", v) for k, v in enumerate(noise))
+                return tuple(check_nonnegative(f"observation_noise[{k}]", v, high=MAX_NOISE_STD)
+                             for k, v in enumerate(noise))
             per_name = list(noise)
         else:
             raise TypeError(f"observation_noise must be a mapping of observation name to std, "
                             f"or a sequence of stds, got {noise!r}")
-        stds = [check_nonnegative(f"observation_noise[{name!r}]", value)
+        stds = [check_nonnegative(f"observation_noise[{name!r}]", value, high=MAX_NOISE_STD)
                 for name, value in zip(self.observation, per_name)]
         return tuple(std for std, size in zip(stds, sizes) for _ in range(size))
 
@@ -332,12 +350,11 @@ class SuspensionTask:
         n_steps). The Wk filter runs at sim_dt; below a 200 Hz physics rate its 100 Hz band
         limit lies beyond Nyquist and is left out."""
         p = self.params
-        band_limit = self.sim_dt < 1.0 / 200.0
         return Plant(
             physics=self.model.physics, damper_table=self.model.table,
             static_load=p.static_load, stroke=p.stroke,
             max_current=self.max_current, switch_threshold=self.switch_threshold,
-            weights=self.weights, wk_sections=wk_bilinear_sos(self.sim_dt, band_limit=band_limit),
+            weights=self.weights, wk_sections=self.wk_sections,
             sim_dt=self.sim_dt, substeps=self.n_sub,
             max_periods=self.n_steps if max_periods is None else int(max_periods),
             observe_wk="wk_state" in self.observation, preview_stride=self.preview_stride,
@@ -353,6 +370,42 @@ class SuspensionTask:
         """Raise unless a per-car road sequence has exactly n entries."""
         if isinstance(self.road, tuple) and len(self.road) != n:
             raise ValueError(f"road has {len(self.road)} entries but there are {n} cars")
+
+
+#: Frequencies [Hz] at which the Wk filter run at sim_dt is checked against ISO 2631-1's Wk.
+_WK_CHECK_FREQUENCIES = (0.5, 1.0, 4.0, 8.0, 16.0)
+#: Largest relative error of that filter's gain there (below about 1e-7 s of sim_dt the
+#: bilinear sections lose precision in float64 and this is exceeded).
+WK_TOLERANCE = 0.01
+_FINE_SIM_DT = 1e-5  # [s]: below it the sections' rounding, not the sampling, limits the gain
+#: Largest noise std of an observation entry: far above any sensor, and its deviates stay
+#: finite in the float32 observation.
+MAX_NOISE_STD = 1e30
+
+
+def _wk_sections(sim_dt: float) -> NDArray[np.float64]:
+    """The Wk filter at the physics rate (read-only), checked: ValueError if sim_dt is so small
+    that it cannot be built or its gain strays more than WK_TOLERANCE from ISO 2631-1's Wk
+    (rounding in the bilinear sections, below about 1e-8 s). Below a 200 Hz
+    physics rate its 100 Hz band limit lies beyond Nyquist and is left out."""
+    problem = f"sim_dt = {sim_dt!r} s is too small for the ISO 2631-1 Wk filter run at the physics rate"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        try:
+            sections = wk_bilinear_sos(sim_dt, band_limit=sim_dt < 1.0 / 200.0)
+            frequencies = np.array([f for f in _WK_CHECK_FREQUENCIES if f < 0.2 / sim_dt])  # well below Nyquist
+            _, gain = signal.sosfreqz(sections, worN=frequencies, fs=1.0 / sim_dt)
+        except (ValueError, FloatingPointError, ZeroDivisionError, Warning) as error:
+            raise ValueError(f"{problem}: its sections cannot be built ({error}); use sim_dt >= 1e-6 s") from None
+    error = np.abs(np.abs(gain) / np.abs(wk_response(frequencies)) - 1.0)
+    # a coarse physics rate samples Wk less well (metrics.wk_bilinear_sos documents by how much);
+    # a tiny one loses it to rounding: that is refused
+    if not (np.all(np.isfinite(sections)) and (sim_dt >= _FINE_SIM_DT or np.all(error <= WK_TOLERANCE))):
+        worst = int(np.nanargmax(np.where(np.isfinite(error), error, np.inf)))
+        raise ValueError(f"{problem}: its gain is off by {error[worst]:.2%} at {frequencies[worst]:g} Hz (more "
+                         f"than {WK_TOLERANCE:.0%}): the sections lose precision; use sim_dt >= 1e-6 s")
+    sections.setflags(write=False)
+    return sections
 
 
 def make_task(*, params: QuarterCarParams | None = None, damper: Damper | None = None,

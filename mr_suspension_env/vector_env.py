@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -119,6 +119,8 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
               options: dict[str, Any] | None = None) -> tuple[NDArray[np.float32], dict[str, Any]]:
         """Reset every sub-env. ``seed``: an int (sub-env i gets seed + i), one seed per sub-env,
         or None: every sub-env keeps drawing from its generator (fresh entropy on first use)."""
+        if options is not None and not isinstance(options, Mapping):
+            raise TypeError(f"options must be a mapping or None, got {options!r}")
         if options:
             raise ValueError(f"MRQuarterCarVectorEnv.reset takes no options, got {sorted(options)}")
         if seed is None:

@@ -1,4 +1,4 @@
-"""Augmented random search (benchmarks.ars), the linear agent and ``mr-train-ars``."""
+"""Augmented random search (benchmarks.train.ars.search), the linear agent and ``mr-train-ars``."""
 
 from __future__ import annotations
 
@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmarks import train_ars
-from benchmarks.ars import ARSConfig, _episode, ars_step, direction_scores, train, training_env
-from benchmarks.sb3_vec_env import training_roads
-from controllers.agent_action import UnitActionMapping
-from controllers.linear_agent import LINEAR_POLICY_FILE, LinearAgentPolicy, linear_action, load_agent
+from benchmarks.train.ars import cli as train_ars
+from benchmarks.train.ars.search import ARSConfig, _episode, ars_step, direction_scores, train, training_env
+from mr_suspension_env.suites import HELD_OUT_SUITE, training_roads
+from controllers.agents.action import UnitActionMapping
+from controllers.agents import LINEAR_POLICY_FILE, LinearAgentPolicy, linear_action, load_agent
 from mr_suspension_env.seeds import TRAINING_BLOCK, TRAINING_SEEDS
 from mr_suspension_env.vector_env import MRQuarterCarVectorEnv
 
@@ -133,11 +133,11 @@ def test_linear_agent_errors_name_the_fix(tmp_path):
         LinearAgentPolicy(MRQuarterCarVectorEnv(2, observation=config.observation), path=tmp_path)
     policy = json.loads((tmp_path / LINEAR_POLICY_FILE).read_text())
     (tmp_path / LINEAR_POLICY_FILE).write_text(json.dumps({**policy, "obs_std": policy["obs_std"][:-1]}))
-    with pytest.raises(ValueError, match="do not fit"):
+    with pytest.raises(ValueError, match="'obs_std' must be a list of 14 numbers, got a list of 13"):
         LinearAgentPolicy(MRQuarterCarVectorEnv(2, observation=config.observation, action="force"), path=tmp_path)
     env = MRQuarterCarVectorEnv(2, observation=config.observation, action="force")
     (tmp_path / LINEAR_POLICY_FILE).write_text(json.dumps({**policy, "obs_std": [float("inf")] * len(policy["obs_std"])}))
-    with pytest.raises(ValueError, match="obs_std finite"):
+    with pytest.raises(ValueError, match="'obs_std' must hold finite numbers"):
         LinearAgentPolicy(env, path=tmp_path)
     (tmp_path / LINEAR_POLICY_FILE).write_text(json.dumps({"weights": policy["weights"]}))
     with pytest.raises(ValueError, match="lacks"):
@@ -161,18 +161,14 @@ def test_linear_agent_errors_name_the_fix(tmp_path):
 
 @pytest.mark.parametrize("extra", [["--iterations", "3"], ["--eval-every", "0"], ["--seed", "0"],
                                    ["--independent-roads"], ["--seeds", "0,1"], ["--held-out-seeds", "2"]])
-def test_cli_refuses_options_that_would_mislabel_a_reference(extra):
-    with pytest.raises(SystemExit, match="no other option"):
-        train_ars.main(["--preset", "ars_default", "--update-reference", *extra])
-    with pytest.raises(SystemExit, match="--preset"):
-        train_ars.main(["--update-reference"])
+def test_cli_refuses_options_that_would_mislabel_a_reference(extra, refused):
+    refused(train_ars.main, ["--preset", "ars_default", "--update-reference", *extra], "no other option")
+    refused(train_ars.main, ["--update-reference"], "--preset")
 
 
-def test_cli_refuses_bad_seed_lists(tmp_path, capsys):
-    for bad in ("", "1,1", "a"):
-        with pytest.raises(SystemExit):
-            train_ars.main(["--seeds", bad, "--out", str(tmp_path)])
-        assert "--seeds" in capsys.readouterr().err
+def test_cli_refuses_bad_seed_lists(tmp_path, refused):
+    for bad in ("", "1,1", "a", "-1"):
+        refused(train_ars.main, ["--seeds", bad, "--out", str(tmp_path)], "--seeds")
 
 
 def test_cli_without_evaluations(tmp_path):
@@ -199,13 +195,11 @@ def test_update_reference_copies_the_first_seed_and_the_table(tmp_path, monkeypa
     assert set(json.loads((target / "SEEDS.json").read_text())["runs"]) == {"0", "1"}
 
 
-def test_cli_errors(tmp_path):
-    with pytest.raises(SystemExit, match="not both"):
-        train_ars.main(["--seed", "1", "--seeds", "1,2", "--out", str(tmp_path)])
-    with pytest.raises(SystemExit, match="set by the ARS trainer"):
-        train_ars.main(["--env-kwargs", '{"duration": 3}', "--out", str(tmp_path)])
-    with pytest.raises(SystemExit, match="--held-out-seeds must be >= 1"):
-        train_ars.main(["--seeds", "0,1", "--held-out-seeds", "0", "--out", str(tmp_path)])
+def test_cli_errors(tmp_path, refused):
+    refused(train_ars.main, ["--seed", "1", "--seeds", "1,2", "--out", str(tmp_path)], "not both")
+    refused(train_ars.main, ["--env-kwargs", '{"duration": 3}', "--out", str(tmp_path)], "set by the ARS trainer")
+    refused(train_ars.main, ["--seeds", "0,1", "--held-out-seeds", "0", "--out", str(tmp_path)],
+            "--held-out-seeds", ">= 1")
 
 
 def test_cli_seed_study_writes_each_run_and_the_table(tmp_path):
@@ -213,8 +207,8 @@ def test_cli_seed_study_writes_each_run_and_the_table(tmp_path):
                            "--quiet"])
     assert code == 0
     numbers = json.loads((tmp_path / "seeds.json").read_text())
-    assert set(numbers["runs"]) == {"0", "1"} and numbers["summary"]["cases"] == list(train_ars.HELD_OUT_SUITE)
-    assert len(numbers["references"][train_ars.LIMIT_ROW]["a_w_all"]) == len(train_ars.HELD_OUT_SUITE)
+    assert set(numbers["runs"]) == {"0", "1"} and numbers["summary"]["cases"] == list(HELD_OUT_SUITE)
+    assert len(numbers["references"][train_ars.LIMIT_ROW]["a_w_all"]) == len(HELD_OUT_SUITE)
     assert len(numbers["summary"]["share_of_skyhook_to_limit_gap_per_run"]) == 2
     assert "skyhook-to-limit gap" in (tmp_path / "seeds.md").read_text()
     for seed in (0, 1):
@@ -228,19 +222,19 @@ def test_shipped_linear_agents_beat_tuned_skyhook_on_held_out_roads(name):
     """The shipped agents (run seed 0's weights), rerun now on the benchmark's held-out ISO B-D
     roads: the committed SEEDS.json figures exactly, below tuned skyhook on a_w on the same
     realisations, DLC no worse than passive 0 A."""
-    from benchmarks.held_out import AGENT, evaluate_agent
+    from benchmarks.train.held_out import AGENT, evaluate_agent
 
     folder = AGENTS / name
     committed = json.loads((folder / "SEEDS.json").read_text())
     results = evaluate_agent(folder, ("passive-0A", "skyhook"), n_seeds=committed["summary"]["n_seeds_per_case"],
-                             cases=train_ars.HELD_OUT_SUITE)
+                             cases=HELD_OUT_SUITE)
     np.testing.assert_allclose(results[AGENT]["a_w_all"], committed["runs"]["0"]["a_w_all"], rtol=1e-12)
     np.testing.assert_allclose(results["skyhook"]["a_w_all"], committed["references"]["skyhook"]["a_w_all"],
                                rtol=1e-12)
     assert results[AGENT]["a_w_mean"] < results["skyhook"]["a_w_mean"]
     assert results[AGENT]["dlc_mean"] <= results["passive-0A"]["dlc_mean"]
     # the limit row: the benchmark's committed offline optimum of these very realisations
-    limit, why = train_ars.benchmark_limit(train_ars.HELD_OUT_SUITE, committed["summary"]["n_seeds_per_case"],
+    limit, why = train_ars.benchmark_limit(HELD_OUT_SUITE, committed["summary"]["n_seeds_per_case"],
                                            results["skyhook"]["a_w_all"])
     assert limit is not None, why
     assert committed["references"][train_ars.LIMIT_ROW] == limit
@@ -255,20 +249,23 @@ def test_the_limit_row_is_refused_for_other_realisations(tmp_path):
     """benchmark_limit takes the committed limit only where the committed skyhook matches the
     seed table's exactly; otherwise it says why."""
     skyhook = json.loads((AGENTS / "ars_default" / "SEEDS.json").read_text())["references"]["skyhook"]["a_w_all"]
-    limit, why = train_ars.benchmark_limit(train_ars.HELD_OUT_SUITE, 5, skyhook)
+    limit, why = train_ars.benchmark_limit(HELD_OUT_SUITE, 5, skyhook)
     assert limit is not None and len(limit["a_w_all"]) == len(skyhook) and why == ""
     assert np.all(np.asarray(limit["a_w_all"]) < np.asarray(skyhook))  # the optimum beats skyhook on every road
     shifted = [a * (1 + 1e-9) for a in skyhook]
-    assert train_ars.benchmark_limit(train_ars.HELD_OUT_SUITE, 5, shifted)[1].endswith("(its skyhook differs)")
-    assert "lacks some" in train_ars.benchmark_limit(train_ars.HELD_OUT_SUITE, 6, skyhook)[1]
-    assert train_ars.benchmark_limit(train_ars.HELD_OUT_SUITE, 5, skyhook, tmp_path / "none.json")[1].startswith("no ")
+    assert train_ars.benchmark_limit(HELD_OUT_SUITE, 5, shifted)[1].endswith("(its skyhook differs)")
+    assert "lacks some" in train_ars.benchmark_limit(HELD_OUT_SUITE, 6, skyhook)[1]
+    assert train_ars.benchmark_limit(HELD_OUT_SUITE, 5, skyhook, tmp_path / "none.json")[1].startswith("no ")
 
 
 def test_linear_agents_join_the_benchmark_without_stable_baselines3(monkeypatch):
-    from benchmarks import compare_policies
+    import controllers.agents as agents
 
-    monkeypatch.setattr(compare_policies, "_have_sb3", lambda: False)
-    assert set(compare_policies.agent_folders(compare_policies.DEFAULT_AGENT)) == {"ars-default", "ars-preview"}
+    monkeypatch.setattr(agents, "have_sb3", lambda: False)
+    chosen = agents.benchmark_agents(agents.shipped_agent_folders(), shipped=True)
+    assert set(chosen) == {"ars-default", "ars-preview"}
+    with pytest.raises(ValueError, match="needs stable-baselines3"):
+        agents.benchmark_agents([agents.SHIPPED_AGENTS_FOLDER / "td3_default"])
 
 
 def test_a_shipped_agent_drives_the_registered_env_as_the_vector_env():
@@ -276,11 +273,12 @@ def test_a_shipped_agent_drives_the_registered_env_as_the_vector_env():
     env's for the same seed, step by step."""
     import gymnasium as gym
 
-    from benchmarks.held_out import agent_env_kwargs
+    from controllers.agents import AgentFolder
 
     folder = AGENTS / "ars_default"
-    single = gym.make("MRQuarterCar-v0", **agent_env_kwargs(folder))
-    vector = MRQuarterCarVectorEnv(1, **agent_env_kwargs(folder))
+    options = AgentFolder.open(folder).evaluation_env_kwargs()
+    single = gym.make("MRQuarterCar-v0", **options)
+    vector = MRQuarterCarVectorEnv(1, **options)
     agent_single, agent_vector = load_agent(single, folder), load_agent(vector, folder)
     obs, _ = single.reset(seed=11)
     obs_v, _ = vector.reset(seed=11)

@@ -13,11 +13,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmarks import compare_policies, paper_figures, reporting, train_agent, tune_controllers
+from benchmarks.compare import cli as compare_policies
+from benchmarks.paper import figures as paper_figures
+from benchmarks import reporting
+from benchmarks.train.sb3 import cli as train_agent
+from benchmarks.tuning import cli as tune_controllers
 
 ROOT = Path(__file__).resolve().parent.parent
-#: Scripts of benchmarks/ that use relative imports, so cannot run by path.
-PACKAGE_SCRIPTS = ("compare_policies", "paper_figures", "tune_controllers", "train_agent", "limit_suite", "train_ars")
+#: The command modules (each a package's __main__ too) and how to run them.
+COMMANDS = {"compare/cli": "python -m benchmarks.compare", "paper/figures": "python -m benchmarks.paper",
+            "tuning/cli": "python -m benchmarks.tuning", "train/sb3/cli": "python -m benchmarks.train.sb3",
+            "limit/suite": "python -m benchmarks.limit", "train/ars/cli": "python -m benchmarks.train.ars"}
 
 
 @pytest.fixture(scope="module")
@@ -61,22 +67,20 @@ def test_same_arguments_reproduce_the_same_numbers(quick_run, tmp_path: Path) ->
     assert (out / "results.csv").read_text() == (tmp_path / "results.csv").read_text()
 
 
-def test_unknown_names_are_refused(tmp_path: Path) -> None:
-    with pytest.raises(SystemExit, match="unknown policy"):
-        compare_policies.cli(["--policies", "telepathy", "--out", str(tmp_path), "--no-progress"])
-    with pytest.raises(SystemExit, match="unknown road"):
-        compare_policies.cli(["--roads", "moon", "--out", str(tmp_path), "--no-progress"])
+def test_unknown_names_are_refused(tmp_path: Path, refused) -> None:
+    refused(compare_policies.main, ["--policies", "telepathy", "--out", str(tmp_path)], "unknown policy ['telepathy']")
+    refused(compare_policies.main, ["--roads", "moon", "--out", str(tmp_path)], "unknown road ['moon']")
 
 
 def test_every_listed_policy_builds_on_the_benchmark_env() -> None:
     from mr_suspension_env.vector_env import MRQuarterCarVectorEnv
 
-    from benchmarks.policy_units import env_kwargs_for
+    from benchmarks.compare.catalogue import BENCHMARK_OBSERVATION, env_kwargs_for, policy_factories
+    from controllers.agents import benchmark_agents, shipped_agent_folders
 
-    agents = compare_policies.agent_folders(compare_policies.DEFAULT_AGENT)
-    for name, factory in compare_policies.policy_factories().items():
-        env = MRQuarterCarVectorEnv(2, duration=0.1, **env_kwargs_for(
-            name, compare_policies.BENCHMARK_OBSERVATION, agents.get(name)))
+    agents = benchmark_agents(shipped_agent_folders(), shipped=True)
+    for name, factory in policy_factories(agents).items():
+        env = MRQuarterCarVectorEnv(2, duration=0.1, **env_kwargs_for(name, BENCHMARK_OBSERVATION, agents.get(name)))
         obs, _ = env.reset(seed=0)
         action, _ = factory(env).predict(obs)
         assert action.shape == (2, 1), name
@@ -93,7 +97,7 @@ def test_atomic_write_leaves_no_partial_file(tmp_path: Path) -> None:
 
 
 def test_console_entry_point_is_installed() -> None:
-    result = subprocess.run([sys.executable, "-m", "benchmarks.compare_policies", "--help"],
+    result = subprocess.run([sys.executable, "-m", "benchmarks.compare.cli", "--help"],
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 0 and "--quick" in result.stdout
 
@@ -118,13 +122,10 @@ def test_default_output_is_the_untracked_runs_folder(tmp_path: Path, monkeypatch
     (train_agent.main, ["--preset", "td3_preview", "--total-steps", "1000"], "--total-steps"),
 ])
 def test_update_reference_refuses_non_default_options(main, argv, dropped, tmp_path: Path,
-                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+                                                      monkeypatch: pytest.MonkeyPatch, refused) -> None:
     monkeypatch.chdir(tmp_path)
-    with pytest.raises(SystemExit) as error:
-        main(["--update-reference", *argv])
-    message = str(error.value.code)
-    assert "--update-reference rewrites the committed" in message and message.endswith(f"drop {dropped}")
-    assert "\n" not in message
+    message = refused(main, ["--update-reference", *argv], "--update-reference rewrites the committed")
+    assert f"drop {dropped} (see" in message
     assert list(tmp_path.iterdir()) == []
 
 
@@ -140,8 +141,9 @@ def test_output_folder_resolution() -> None:
     assert resolve("--out", "x", "--seeds", "2") == Path("x")
     assert resolve("--update-reference", "--quiet") == ROOT / "results" / "thing"
     assert resolve("--update-reference", "--seeds", "5") == ROOT / "results" / "thing"  # the default value
-    with pytest.raises(SystemExit, match="drop --seeds$"):
+    with pytest.raises(SystemExit) as stopped:
         resolve("--update-reference", "--seeds", "2")
+    assert stopped.value.code == 2
     assert reporting.display_path(ROOT / "results" / "paper") == "results/paper"
 
 
@@ -171,24 +173,23 @@ def test_train_agent_presets_are_the_defaults_and_name_the_reference() -> None:
         assert ("road_preview" in config.env_kwargs["observation"]) == name.endswith("preview")
     with pytest.raises(SystemExit):
         train_agent.main(["--update-reference"])
-    with pytest.raises(SystemExit, match="drop --seed"):
-        train_agent.main(["--preset", "td3_default", "--update-reference", "--seed", "3"])
 
 
-@pytest.mark.parametrize("script", PACKAGE_SCRIPTS)
+@pytest.mark.parametrize("script", COMMANDS)
 def test_running_a_script_by_path_says_how_to_run_it(script: str) -> None:
     result = subprocess.run([sys.executable, f"benchmarks/{script}.py", "--help"], cwd=ROOT,
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 2
     assert result.stdout == "" and result.stderr.count("\n") == 1
-    assert f"python -m benchmarks.{script}" in result.stderr
+    assert COMMANDS[script] in result.stderr
 
 
-def test_every_module_with_relative_imports_has_the_guard() -> None:
+def test_the_benchmarks_import_absolutely() -> None:
+    """No relative imports in benchmarks/: every module names what it imports, so that each
+    command behaves alike when run by path (the guard) and as a module."""
     import ast
 
-    for path in sorted((ROOT / "benchmarks").glob("*.py")):
-        tree = ast.parse(path.read_text())
-        relative = any(isinstance(node, ast.ImportFrom) and node.level > 0 for node in ast.walk(tree))
-        if relative:
-            assert path.stem in PACKAGE_SCRIPTS and "if not __package__:" in path.read_text(), path.name
+    for package in ("benchmarks",):
+        for path in sorted((ROOT / package).rglob("*.py")):
+            tree = ast.parse(path.read_text())
+            assert not any(isinstance(node, ast.ImportFrom) and node.level > 0 for node in ast.walk(tree)), path

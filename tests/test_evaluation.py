@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from mr_suspension_env import LinearDamper, QuarterCarParams
-from mr_suspension_env.evaluation import (EVALUATION_SEED_BASE, QUICK_SUITE, ROAD_SUITE,
-                                          TRAINING_SEED_LIMIT, evaluate_policy_on_suite,
-                                          evaluation_seed, summarise)
+from mr_suspension_env.evaluation import evaluate_policy_on_suite, summarise
+from mr_suspension_env.seeds import EVALUATION_SEED_BASE, TRAINING_SEED_LIMIT, evaluation_seed
+from mr_suspension_env.suites import QUICK_SUITE, ROAD_SUITE
 from mr_suspension_env.frequency_response import first_harmonic, frequency_response
 
 

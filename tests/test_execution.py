@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmarks import compare_policies
-from benchmarks.execution import UnitStore, run_units, unit_key
+from benchmarks.compare import cli as compare_policies
+from benchmarks.execution import Execution, UnitStore, run_units, unit_key
 
 COMPARED = ("results.csv", "results.json", "table.md")
 QUICK = ["--quick", "--no-progress", "--limit", "off"]
@@ -48,28 +48,27 @@ def test_serial_results_in_input_order_and_stored(tmp_path: Path) -> None:
     assert store.prune(keys[:2]) == 3 and len(list(tmp_path.glob("*.npz"))) == 2
 
 
-def test_bad_arguments_are_refused_with_the_fix(capsys: pytest.CaptureFixture[str]) -> None:
+def test_bad_arguments_are_refused_with_the_fix(refused) -> None:
     with pytest.raises(ValueError, match="choose from"):
-        run_units(_square, [1], backend="threads")
+        Execution(backend="threads")
     with pytest.raises(ValueError, match="--backend ray"):
-        run_units(_square, [1], ray_address="127.0.0.1:6379")
+        Execution(ray_address="127.0.0.1:6379")
     with pytest.raises(ValueError, match="one per unit"):
         run_units(_square, [1, 2], store=UnitStore("unused"), keys=["a"])
-    with pytest.raises(SystemExit):
-        compare_policies.cli([*QUICK, "--ray-address", "auto"])
-    assert "--ray-address needs --backend ray" in capsys.readouterr().err
-    with pytest.raises(SystemExit):  # the limit's --workers would be ignored by a cluster
-        compare_policies.cli([*QUICK, "--backend", "ray", "--ray-address", "auto", "--workers", "2"])
-    assert "a cluster at --ray-address has its own CPUs: drop --workers" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        compare_policies.cli([*QUICK, "--workers", "0"])
-    assert "--workers must be >= 1, got 0" in capsys.readouterr().err
+    with pytest.raises(TypeError, match="an Execution"):
+        run_units(_square, [1], "serial")
+    refused(compare_policies.main, [*QUICK, "--ray-address", "auto"], "--backend ray")
+    # the --workers of a Ray started here would be ignored by a cluster
+    refused(compare_policies.main, [*QUICK, "--backend", "ray", "--ray-address", "auto", "--workers", "2"],
+            "own CPUs", "drop --workers")
+    refused(compare_policies.main, [*QUICK, "--workers", "0"], "--workers", ">= 1, got 0")
 
 
 def test_processes_backend_matches_serial() -> None:
     serial = run_units(_square, range(4))
-    processes = run_units(_square, range(4), backend="processes", num_cpus=2)
+    processes = run_units(_square, range(4), Execution(backend="processes", workers=2))
     assert [int(r["value"]) for r in processes] == [int(r["value"]) for r in serial]
+    assert {int(r["pid"]) for r in processes} != {os.getpid()}
 
 
 def test_unit_split_does_not_change_the_files(serial_quick: dict[str, bytes], tmp_path: Path) -> None:
@@ -83,7 +82,7 @@ def _unit_files(folder: Path) -> dict[str, int]:
 
 def test_interrupted_run_resumes_without_recomputing(serial_quick: dict[str, bytes], tmp_path: Path) -> None:
     """Kill a serial run after its first stored units; the rerun loads them and computes the rest."""
-    command = [sys.executable, "-m", "benchmarks.compare_policies", *QUICK, "--out", str(tmp_path),
+    command = [sys.executable, "-m", "benchmarks.compare.cli", *QUICK, "--out", str(tmp_path),
                "--unit-roads", "1"]
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 120
@@ -118,7 +117,7 @@ def test_ray_two_node_cluster_writes_the_serial_files(serial_quick: dict[str, by
         compare_policies.cli([*QUICK, "--out", str(tmp_path), "--backend", "ray", "--ray-address",
                               cluster.address, "--unit-roads", "1"])
         assert _files(tmp_path) == serial_quick
-        nodes = {int(r["node"]) for r in run_units(_node_of, range(6), backend="ray")}
+        nodes = {int(r["node"]) for r in run_units(_node_of, range(6), Execution(backend="ray"))}
         assert len(nodes) == 2, "the units did not run on both nodes"
     finally:
         ray.shutdown()

@@ -1,4 +1,4 @@
-"""The limit rows of the benchmark (``benchmarks.limit``, ``benchmarks.gap_report``): the cache
+"""The limit rows of the benchmark (``benchmarks.limit.rows``, ``benchmarks.compare.gap``): the cache
 key covers every ingredient, a rerun solves nothing, the share of the gap is the hand-computed
 ratio with per-seed pairing, and on the quick suite the limit is at least as good as every
 feedback policy on its objective, replayed through the env."""
@@ -17,12 +17,15 @@ from scipy import stats
 
 pytest.importorskip("casadi", reason='the limit needs CasADi: pip install "mr-suspension-env[optimal]"')
 
-from benchmarks import compare_policies, limit  # noqa: E402
-from benchmarks.gap_report import GAP_METRICS, gap_rows, road_knowledge, shares  # noqa: E402
-from benchmarks.limit import (LIMIT_ROWS, LimitCache, LimitUnit, benchmark_limit, gap_shares,  # noqa: E402
-                              map_units, solve_limits, solve_unit, suite_units)
+from benchmarks.compare import catalogue, cli as compare_policies  # noqa: E402
+from benchmarks.limit import units as limit  # noqa: E402
+from benchmarks.compare.gap import GAP_METRICS, gap_rows, gap_shares, shares  # noqa: E402
+from benchmarks.execution import Execution, run_units  # noqa: E402
+from benchmarks.limit.rows import benchmark_limit, solve_limits, suite_units  # noqa: E402
+from benchmarks.limit.units import LIMIT_ROWS, LimitCache, LimitUnit, solve_unit  # noqa: E402
 from mr_suspension_env import Bump, ISO8608, PolynomialMRDamper, QuarterCarParams  # noqa: E402
-from mr_suspension_env.evaluation import QUICK_SUITE, ROAD_SUITE, EvaluationResult, RoadCase  # noqa: E402
+from mr_suspension_env.evaluation import EvaluationResult  # noqa: E402
+from mr_suspension_env.suites import QUICK_SUITE, ROAD_SUITE, RoadCase  # noqa: E402
 
 SOLVER_TOL = 1e-7   # relative slack on objectives compared with a solver's optimum
 BASE = LimitUnit(ISO8608("C", speed=20.0), 3, "body_acc_rms", 1.0)
@@ -73,10 +76,10 @@ def test_a_rerun_reads_the_cache_and_solves_nothing(tmp_path: Path) -> None:
              RoadCase("bump", Bump(height=0.05, length=0.5, speed=10.0, start_distance=1.0), "")]
     units = suite_units(cases, [500, 501], 2, 0.3, objectives=("body_acc_rms",))
     cache = LimitCache(tmp_path / "cache")
-    first, figures = solve_limits(units, cache, 1, solve=counting)
+    first, figures = solve_limits(units, cache, Execution(workers=1), solve=counting)
     assert len(calls) == 3 and figures["solved"] == 3 and figures["cache_hits"] == 0
     assert len(list((tmp_path / "cache").glob("*.npz"))) == 3
-    second, figures = solve_limits(units, cache, 1, solve=counting)
+    second, figures = solve_limits(units, cache, Execution(workers=1), solve=counting)
     assert len(calls) == 3 and figures["solved"] == 0 and figures["cache_hits"] == 3
     for a, b in zip(first, second):
         np.testing.assert_array_equal(a.currents, b.currents)
@@ -84,11 +87,11 @@ def test_a_rerun_reads_the_cache_and_solves_nothing(tmp_path: Path) -> None:
     np.testing.assert_array_equal(second[2].currents, second[3].currents)   # the bump, seeds 0 and 1
 
 
-def test_map_units_keeps_the_order_over_processes() -> None:
+def test_long_units_keep_the_order_over_processes() -> None:
     values = [float(v) for v in range(7)]
-    assert map_units(math.sqrt, values, 2) == [math.sqrt(v) for v in values]
+    assert run_units(math.sqrt, values, Execution(workers=2), long=True) == [math.sqrt(v) for v in values]
     with pytest.raises(ValueError, match="workers"):
-        map_units(math.sqrt, values, 0)
+        Execution(workers=0)
 
 
 def test_share_of_the_gap_is_the_hand_computed_ratio() -> None:
@@ -130,9 +133,14 @@ def test_shares_pair_each_seed_and_carry_a_student_t_interval() -> None:
     assert rows[("limit-wk", "all", "body_acc_wk_rms")] == pytest.approx((1.0, 0.0), abs=1e-12)
 
 
+def road_knowledge(name: str) -> str:
+    return catalogue.road_knowledge(name, {}, tuple(LIMIT_ROWS))
+
+
 def test_road_knowledge_names_the_limit_and_the_feedback_laws() -> None:
     assert road_knowledge("limit-wk") == road_knowledge("limit-rms") != road_knowledge("skyhook")
     assert "feedback" in road_knowledge("skyhook") and "non-causal" in road_knowledge("limit-wk")
+    assert "preview" in road_knowledge("preview-lqr")
 
 
 def test_bad_input_is_refused_with_the_fix() -> None:
@@ -152,7 +160,7 @@ def test_auto_skips_a_cold_cache_and_names_the_option(tmp_path: Path) -> None:
 
 
 def _feedback_policies() -> list[str]:
-    return [name for name in compare_policies.policy_factories(agent=None) if "feedback" in road_knowledge(name)]
+    return [name for name in catalogue.policy_names({}) if "feedback" in road_knowledge(name)]
 
 
 def test_the_limit_beats_every_feedback_policy_on_the_quick_suite(tmp_path: Path) -> None:

@@ -13,13 +13,12 @@ import pytest
 pytest.importorskip("casadi", reason='the optimal bound needs CasADi: pip install "mr-suspension-env[optimal]"')
 
 from controllers import GroundhookController, OpenLoopPolicy, PassiveController, SkyhookController  # noqa: E402
+from controllers.rollout import policy_currents, replay  # noqa: E402
 from mr_suspension_env import Bump, ISO8608, LinearDamper, PolynomialMRDamper, QuarterCarParams  # noqa: E402
 from mr_suspension_env.damper import damper_force  # noqa: E402
 from mr_suspension_env.env import MRQuarterCarEnv  # noqa: E402
 from mr_suspension_env.kernel import T_ACC_SQ, T_ACC_W_SQ, T_TIRE, T_TIRE_SQ  # noqa: E402
-from mr_suspension_env.optimal import (OBJECTIVES, casadi_model, evaluate_currents,  # noqa: E402
-                                       optimal_currents, policy_currents, replay,
-                                       road_samples_for)
+from mr_suspension_env.optimal import OBJECTIVES, casadi_model, evaluate_currents, optimal_currents, road_samples_for  # noqa: E402
 from mr_suspension_env.simulation import Simulation, SuspensionTask  # noqa: E402
 
 SOLVER_TOL = 1e-7   # relative slack on objectives compared with a solver's optimum

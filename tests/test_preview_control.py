@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from controllers import ClippedLQRController, PassiveController, SkyhookController
+from controllers import ClippedLQRController
+from controllers import PassiveController
+from controllers import SkyhookController
 from controllers.preview_lqr import PreviewLQRController, preview_gains
 from mr_suspension_env import MRQuarterCarEnv
 from mr_suspension_env.roads import DEFAULT_SAMPLE_INTERVAL, ISO8608

@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 import controllers
-from benchmarks import compare_policies, paper_figures, tune_controllers
+from benchmarks.compare import catalogue as compare_policies
+from benchmarks.paper import figures as paper_figures
+from benchmarks.tuning import points as tune_controllers
 from controllers import registry
 from controllers.registry import ControllerSpec
 from mr_suspension_env.vector_env import MRQuarterCarVectorEnv
@@ -60,8 +62,8 @@ def test_preview_filter_and_classical_names() -> None:
 
 
 def test_the_benchmark_tuner_and_paper_figures_read_the_registry(env) -> None:
-    assert set(registry.names()) <= set(compare_policies.policy_factories(agent=None))
-    assert set(compare_policies.policy_factories(agent=None)) == set(registry.names())
+    assert set(registry.names()) <= set(compare_policies.policy_factories({}))
+    assert set(compare_policies.policy_factories({})) == set(registry.names())
     assert tune_controllers.GRIDS == {n: dict(s.grid) for n, s in registry.REGISTRY.items() if s.grid is not None}
     obs, _ = env.reset(seed=1)
     policies = paper_figures._policies()

@@ -9,7 +9,7 @@ import controllers as c
 from mr_suspension_env import MRQuarterCarVectorEnv
 from mr_suspension_env.seeds import training_seed
 
-from benchmarks.sb3_vec_env import training_roads
+from mr_suspension_env.suites import training_roads
 
 LAWS = {
     "passive-0A": lambda env: c.PassiveController(env, current=0.0),

@@ -12,7 +12,7 @@ def test_ppo_trains_on_the_native_vector_env_and_acts_in_range() -> None:
     import gymnasium as gym
     import ray
 
-    from benchmarks.rllib_ppo import ENV, build, policy_currents
+    from benchmarks.train.rllib_ppo import ENV, build, policy_currents
     from mr_suspension_env.vector_env import MRQuarterCarVectorEnv
 
     algo = build(num_envs=8, env_runners=0, duration=0.5, batch=800)  # an episode per env per iteration

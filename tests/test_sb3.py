@@ -18,15 +18,17 @@ from stable_baselines3.common.vec_env import (DummyVecEnv, VecCheckNan, VecEnv, 
                                               VecMonitor, VecNormalize)
 from stable_baselines3.common.vec_env.util import obs_space_info  # noqa: E402
 
-from benchmarks import train_agent  # noqa: E402
-from benchmarks.sb3_vec_env import (SB3VecEnvAdapter, action_to_current, current_to_action,  # noqa: E402
+from benchmarks.train.sb3 import cli as train_agent  # noqa: E402
+from benchmarks.train.sb3.vec_env import (SB3VecEnvAdapter, action_to_current, current_to_action,  # noqa: E402
                                     training_roads)
-from benchmarks.vec_wrappers import VecRewardScale, VecWkComfort  # noqa: E402
+from benchmarks.train.sb3.wrappers import VecRewardScale, VecWkComfort  # noqa: E402
 from controllers import PassiveController  # noqa: E402
-from controllers.sb3_agent import DEFAULT_AGENT_DIR, SB3AgentPolicy  # noqa: E402
+from controllers.agents.sb3 import DEFAULT_AGENT_DIR, SB3AgentPolicy  # noqa: E402
 from mr_suspension_env.dynamics import COST_NAMES  # noqa: E402
 from mr_suspension_env.env import MRQuarterCarEnv  # noqa: E402
-from mr_suspension_env.evaluation import EVALUATION_SEED_BASE, ROAD_CASES, evaluate_policy_on_suite  # noqa: E402
+from mr_suspension_env.evaluation import evaluate_policy_on_suite  # noqa: E402
+from mr_suspension_env.seeds import EVALUATION_SEED_BASE  # noqa: E402
+from mr_suspension_env.suites import ROAD_CASES
 from mr_suspension_env.seeds import RUN_SEEDS  # noqa: E402
 from mr_suspension_env.vector_env import MRQuarterCarVectorEnv  # noqa: E402
 
@@ -183,7 +185,7 @@ def test_reward_scale_road():
 def test_wk_comfort_replaces_the_env_comfort_term_and_restarts_each_episode():
     from scipy import signal
 
-    from benchmarks.vec_wrappers import wk_control_rate_sos
+    from benchmarks.train.sb3.wrappers import wk_control_rate_sos
 
     env = VecWkComfort(SB3VecEnvAdapter(2, road="iso-C-72", reward_weights={"comfort": 2.0}, **SHORT))
     env.seed(11)
@@ -282,7 +284,7 @@ def test_other_algorithms_train(tmp_path: Path, algo: str):
     assert action.shape == (1,) and 0.0 <= action[0] <= 3.0
 
 
-def test_warm_start_is_an_explicit_opt_in_and_named_in_the_agent(tmp_path: Path):
+def test_warm_start_is_an_explicit_opt_in_and_named_in_the_agent(tmp_path: Path, refused):
     assert train_agent.main([*TINY, *WARM, "--eval-freq", "0", "--out", str(tmp_path)]) == 0
     record = json.loads((tmp_path / "training.json").read_text())
     assert record["warm_start"]["controller"] == "skyhook" and record["warm_start"]["env_steps"] == 64
@@ -290,17 +292,15 @@ def test_warm_start_is_an_explicit_opt_in_and_named_in_the_agent(tmp_path: Path)
     meta = json.loads((tmp_path / "observation_names.json").read_text())
     assert meta["training"] == "warm-started by behaviour cloning of skyhook"
     assert "warm-started, not from scratch" in (tmp_path / "TRAINING.md").read_text()
-    with pytest.raises(SystemExit, match="--warm-start"):
-        train_agent.main([*TINY, "--bc-steps", "5", "--out", str(tmp_path)])
-    with pytest.raises(SystemExit, match="unknown controller 'telepathy'.*skyhook"):
-        train_agent.main([*TINY, "--warm-start", "telepathy", "--out", str(tmp_path)])
-    with pytest.raises(SystemExit, match="drop --warm-start"):
-        train_agent.main(["--preset", "td3_default", "--warm-start", "skyhook", "--update-reference"])
+    refused(train_agent.main, [*TINY, "--bc-steps", "5", "--out", str(tmp_path / "b")], "--warm-start")
+    refused(train_agent.main, [*TINY, "--warm-start", "telepathy", "--out", str(tmp_path / "c")],
+            "unknown controller 'telepathy'", "skyhook")
+    refused(train_agent.main, ["--preset", "td3_default", "--warm-start", "skyhook", "--update-reference"],
+            "drop --warm-start")
 
 
-def test_run_seed_must_be_in_the_seed_plan(tmp_path: Path):
-    with pytest.raises(SystemExit, match=rf"run seed in \[0, {RUN_SEEDS}\)"):
-        train_agent.main([*TINY, "--seed", str(RUN_SEEDS), "--out", str(tmp_path)])
+def test_run_seed_must_be_in_the_seed_plan(tmp_path: Path, refused):
+    refused(train_agent.main, [*TINY, "--seed", str(RUN_SEEDS), "--out", str(tmp_path)], f"run seed in [0, {RUN_SEEDS})")
 
 
 # ----------------------------------------------------------------------------------- policy
@@ -361,13 +361,13 @@ def test_sb3_evaluate_policy_accepts_the_agent_policy(tiny_agent: Path):
 def test_shipped_agents_beat_passive_0A_on_a_held_out_road(folder):
     """Each shipped agent, in the env of its training options, against passive 0 A on the same
     held-out realisations (benchmark seeds)."""
-    from benchmarks.held_out import agent_env_kwargs
+    from controllers.agents import AgentFolder
 
     path = DEFAULT_AGENT_DIR.parent / folder
     if not (path / "model.zip").is_file():
         pytest.fail(f"the shipped agent is missing from {path}")
     meta = json.loads((path / "observation_names.json").read_text())
-    env_kwargs = agent_env_kwargs(path)
+    env_kwargs = AgentFolder.open(path).evaluation_env_kwargs()
     assert meta["observation_names"] == list(MRQuarterCarEnv(**env_kwargs).observation_names)
     case = ROAD_CASES["iso-C-72"]
     agent = evaluate_policy_on_suite(lambda env: SB3AgentPolicy(env, path=path), name="agent", cases=[case],
@@ -392,7 +392,7 @@ def test_the_run_draws_its_road_seeds_from_the_seed_plan(tiny_agent: Path):
 
 
 def test_config_round_trips_and_rejects_unknown_keys():
-    from benchmarks.train_config import ConfigError, TrainingConfig
+    from benchmarks.train.sb3.config import ConfigError, TrainingConfig
 
     args = train_agent.build_parser().parse_args([*TINY, "--algo", "td3", "--gamma", "0.995"])
     config = train_agent.config_from_args(args)
@@ -406,7 +406,7 @@ def test_config_round_trips_and_rejects_unknown_keys():
         TrainingConfig(env_kwargs={"road": "iso-C"})
 
 
-def test_env_options_reach_the_env_without_code_changes(tmp_path: Path):
+def test_env_options_reach_the_env_without_code_changes(tmp_path: Path, refused):
     parse = train_agent.build_parser().parse_args
     config = train_agent.config_from_args(parse(
         ["--env-kwargs", '{"observation": ["deflection", "body_vel", "tire_deflection"], "max_episode_steps": 30}',
@@ -415,12 +415,11 @@ def test_env_options_reach_the_env_without_code_changes(tmp_path: Path):
                                        "max_episode_steps": 30, "duration": 0.2,
                                        "reward_weights": {"comfort": 2.0, "road_holding": 0.0}}
     assert "reward_weights" not in train_agent.config_from_args(parse(["--reward-weights", "env"])).env_kwargs
-    with pytest.raises(SystemExit, match="--duration and --env-kwargs both set 'duration'"):
-        train_agent.main(["--env-kwargs", '{"duration": 1}', "--duration", "2", "--out", str(tmp_path)])
-    with pytest.raises(SystemExit, match="does not take these env options.*--env-kwargs"):
-        train_agent.main([*TINY, "--env-kwargs", '{"telepathy": 1}', "--out", str(tmp_path)])
-    with pytest.raises(SystemExit, match="unknown observation signal"):
-        train_agent.main([*TINY, "--observation", "deflection,mind_reading", "--out", str(tmp_path)])
+    refused(train_agent.main, ["--env-kwargs", '{"duration": 1}', "--duration", "2", "--out", str(tmp_path)],
+            "--duration and --env-kwargs both set 'duration'")
+    refused(train_agent.main, [*TINY, "--env-kwargs", '{"telepathy": 1}', "--out", str(tmp_path)], "telepathy")
+    refused(train_agent.main, [*TINY, "--observation", "deflection,mind_reading", "--out", str(tmp_path)],
+            "unknown observation signal")
     out = tmp_path / "obs"
     observed = ["deflection", "body_vel", "tire_deflection"]
     assert train_agent.main([*TINY, "--eval-freq", "0", "--observation", ",".join(observed), "--out", str(out)]) == 0
@@ -476,7 +475,7 @@ def test_smoke_run_saves_reloads_and_evaluates_an_agent(tmp_path: Path):
 
 
 def test_throughput_is_measured_beside_pendulum(tmp_path: Path):
-    from benchmarks.train_models import sb3_throughput
+    from benchmarks.train.sb3.models import sb3_throughput
 
     config = train_agent.config_from_args(train_agent.build_parser().parse_args(TINY))
     throughput = sb3_throughput(config, 64)

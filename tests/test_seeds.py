@@ -7,7 +7,7 @@ import itertools
 import numpy as np
 import pytest
 
-from mr_suspension_env import evaluation, seeds
+from mr_suspension_env import evaluation, seeds, suites
 from mr_suspension_env.seeds import (EVALUATION_SEEDS, RUN_SEEDS, SEED_PLAN, TRAINING_BLOCK,
                                      TRAINING_EVALUATION_BLOCK, TRAINING_EVALUATION_SEEDS, TRAINING_SEED_LIMIT,
                                      TRAINING_SEEDS, TUNING_SEEDS, evaluation_seed, training_evaluation_seed,
@@ -59,31 +59,30 @@ def test_requests_beyond_a_range_raise_naming_the_fix() -> None:
 
 def test_the_benchmark_draws_from_the_evaluation_range() -> None:
     assert evaluation.evaluation_seed is evaluation_seed
-    assert evaluation.EVALUATION_SEED_BASE == EVALUATION_SEEDS.start
-    all_seeds = [evaluation_seed(c, k) for c in range(len(evaluation.ROAD_SUITE)) for k in range(1000)]
+    all_seeds = [evaluation_seed(c, k) for c in range(len(suites.ROAD_SUITE)) for k in range(1000)]
     assert len(set(all_seeds)) == len(all_seeds) and all(s in EVALUATION_SEEDS for s in all_seeds)
 
     class Zero:
         def predict(self, obs, state=None, episode_start=None, deterministic=True):
             return np.zeros((len(obs), 1), np.float32), state
 
-    result = evaluation.evaluate_policy_on_suite(lambda env: Zero(), name="0 A", cases=evaluation.QUICK_SUITE,
+    result = evaluation.evaluate_policy_on_suite(lambda env: Zero(), name="0 A", cases=suites.QUICK_SUITE,
                                                  n_seeds=2, env_kwargs={"duration": 0.05})
     assert all(int(s) in EVALUATION_SEEDS for s in result.seeds.ravel())
 
 
 def test_the_tuner_draws_from_the_tuning_range() -> None:
-    from benchmarks import tune_controllers
+    from benchmarks.tuning import points
 
-    drawn = tune_controllers.tuning_seeds(1000)
-    assert drawn.shape == (len(tune_controllers.TRAINING_ROADS), 1000)
+    drawn = points.tuning_seeds(1000)
+    assert drawn.shape == (len(suites.TUNING_ROADS), 1000)
     assert len(np.unique(drawn)) == drawn.size and all(int(s) in TUNING_SEEDS for s in drawn.ravel())
-    assert tune_controllers.TUNING_SEED_BASE == TUNING_SEEDS.start
+    assert drawn.min() == TUNING_SEEDS.start
 
 
 def test_the_trainer_draws_from_the_training_ranges() -> None:
     pytest.importorskip("stable_baselines3")
-    from benchmarks.train_config import TrainingConfig
+    from benchmarks.train.sb3.config import TrainingConfig
 
     for run in (0, 1, RUN_SEEDS - 1):
         config = TrainingConfig(seed=run, num_envs=16, eval_envs=32)

@@ -18,8 +18,9 @@ import pytest
 ray = pytest.importorskip("ray", reason="the sweeps need the ray extra: pip install -e '.[ray]'")
 pytest.importorskip("ray.tune", reason="the sweeps need Ray Tune: pip install -e '.[ray]'")
 
-from benchmarks import tune_controllers  # noqa: E402
-from benchmarks.tune_search import search  # noqa: E402
+from benchmarks.tuning import cli as tuning_cli  # noqa: E402
+from benchmarks.tuning import points as tune_controllers  # noqa: E402
+from benchmarks.tuning.search import search  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -61,7 +62,7 @@ def test_optuna_sampler_with_asha_stops_poor_points(local_ray, tmp_path: Path) -
 
 def test_search_needs_the_ray_backend(capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit):
-        tune_controllers.main(["--search", "random", "--controllers", "skyhook", "--out", "unused"])
+        tuning_cli.main(["--search", "random", "--controllers", "skyhook", "--out", "unused"])
     assert "add --backend ray" in capsys.readouterr().err
 
 
@@ -72,7 +73,7 @@ def _sessions(folder: Path) -> list[dict]:
 @pytest.mark.slow
 def test_interrupted_training_sweep_resumes_from_the_tune_checkpoint(tmp_path: Path) -> None:
     pytest.importorskip("stable_baselines3", reason="trials are SB3 runs (the rl extra)")
-    command = [sys.executable, "-m", "benchmarks.train_sweep", "--seeds", "0", "--total-steps", "768",
+    command = [sys.executable, "-m", "benchmarks.train.sb3.sweep", "--seeds", "0", "--total-steps", "768",
                "--chunks", "3", "--out", str(tmp_path), "--workers", "1", "--",
                "--algo", "ppo", "--num-envs", "4", "--n-steps", "64", "--batch-size", "64",
                "--held-out-seeds", "0", "--throughput-steps", "0"]
