@@ -6,8 +6,8 @@
   (:mod:`mr_suspension_env.validation`), so ``--seeds 0`` or ``--gamma 1.5`` never reach a run;
 * :func:`check_output_folder` refuses an ``--out`` that is a file or cannot be written;
 * :func:`guarded` turns the errors a user's input causes later (:class:`UsageError` and its
-  kinds: a folder in use, an unreachable cluster; a malformed agent file) into the same one line
-  and exit 2.
+  kinds: a folder in use, an unreachable cluster; a malformed agent file; a size that cannot fit)
+  into the same one line and exit 2.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from controllers.agents import AgentFileError
+from mr_suspension_env.memory import AllocationRefused
 from mr_suspension_env.validation import check_count, check_nonnegative, check_positive, check_real
 
 __all__ = ["Parser", "UsageError", "count", "positive_float", "finite_float", "nonnegative_float", "fraction", "names",
@@ -150,7 +151,7 @@ def guarded(prog: str, main: Callable[[], Any]) -> Any:
     """``main()``, with the errors of a user's input as one line on stderr and exit 2."""
     try:
         return main()
-    except (UsageError, AgentFileError) as error:
+    except (UsageError, AgentFileError, AllocationRefused) as error:
         message = str(error).strip() or type(error).__name__
         print(f"{prog}: error: {message}", file=sys.stderr)
         raise SystemExit(2) from None

@@ -4,7 +4,11 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["available_memory", "check_fits", "format_bytes"]
+__all__ = ["available_memory", "check_fits", "format_bytes", "AllocationRefused"]
+
+
+class AllocationRefused(MemoryError):
+    """An allocation refused before it was made: the message has the estimate and the fix."""
 
 
 def available_memory() -> int:
@@ -33,9 +37,9 @@ def format_bytes(n: float) -> str:
 
 
 def check_fits(what: str, nbytes: float, fix: str) -> None:
-    """MemoryError unless ``nbytes`` (the estimate for ``what``) fits in the available memory;
-    the message gives the estimate, what is available and ``fix``."""
+    """AllocationRefused (a MemoryError) unless ``nbytes`` (the estimate for ``what``) fits in the
+    available memory; the message gives the estimate, what is available and ``fix``."""
     free = available_memory()
     if nbytes > free:
-        raise MemoryError(f"{what} needs about {format_bytes(nbytes)} of memory, more than the "
+        raise AllocationRefused(f"{what} needs about {format_bytes(nbytes)} of memory, more than the "
                           f"{format_bytes(free)} available: {fix}")

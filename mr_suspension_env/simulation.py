@@ -21,10 +21,11 @@ from numpy.typing import NDArray
 from scipy import signal
 
 from .damper import Damper, PolynomialMRDamper
-from .dynamics import (COST_NAMES, N_COSTS, SIGNAL_INDEX, SIGNAL_NAMES,
+from .dynamics import (COST_NAMES, N_COSTS, SIGNAL_INDEX, SIGNAL_NAMES, STATE_NAMES,
                        QuarterCarModel, physics_substeps)
 from .kernel import (N_TOTALS, N_WK_SECTIONS, PREVIEW_ROW, WK_ROW, Cars, Plant, Streams, advance,
                      compiled_block, observe, start_preview)
+from .memory import check_fits
 from .metrics import wk_bilinear_sos, wk_response
 from .road_filter import N_FILTER_COEFFS
 from .params import QuarterCarParams, check_nonnegative, check_positive
@@ -408,6 +409,22 @@ def _wk_sections(sim_dt: float) -> NDArray[np.float64]:
     return sections
 
 
+def memory_estimate(task: SuspensionTask, n: int) -> int:
+    """Bytes the run-time arrays of ``n`` cars of ``task`` take (``Simulation``): per car the
+    state, signals, observation, streams and preview ring, and the tabulated roads' table (one
+    column per distinct deterministic road and per car on a random road without a stream)."""
+    per_car = 8 * (len(STATE_NAMES) + PREVIEW_ROW + 2 * task.preview_count + 1 + N_COSTS + 2 * N_FILTER_COEFFS
+                   + 2 * (2 * task.n_sub + 1) + 2 * N_WK_SECTIONS + N_TOTALS + 16 + 2 * (task.preview_reach + 1)) \
+        + 4 * len(task.observation_names)
+    roads = [task.road_for(car) for car in range(n)] if isinstance(task.road, tuple) else [task.road]
+    private = sum(road.is_random and not _streamed(road) for road in roads)
+    if not isinstance(task.road, tuple):
+        private *= n
+    columns = 1 + len({road for road in roads if not road.is_random}) + private
+    table = 8 * 2 * task.table_rows * columns if columns > 1 else 0
+    return n * per_car + table
+
+
 def make_task(*, params: QuarterCarParams | None = None, damper: Damper | None = None,
               road: Road | str | Sequence[Road | str] | None = None, **settings: Any) -> SuspensionTask:
     """A SuspensionTask from env arguments, None meaning the default (Table 1, the paper's
@@ -472,6 +489,8 @@ class Simulation:
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
             raise ValueError(f"the number of cars must be a positive int, got {n!r}")
         task.check_road_count(int(n))
+        check_fits(f"{int(n):,} cars of this task", memory_estimate(task, int(n)),
+                   "lower num_envs, preview_time / preview_points or the duration of tabulated roads")
         self.task = task
         self.n = n = int(n)
         self.max_periods = task.n_steps if max_periods is None else min(task.n_steps, int(max_periods))

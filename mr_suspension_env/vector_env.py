@@ -13,10 +13,13 @@ from numpy.typing import NDArray
 
 from .actions import actions_to_commands
 from .env import action_space_for, observation_space_for
-from .simulation import Simulation, TaskDescription, make_task
+from .memory import check_fits
+from .simulation import Simulation, TaskDescription, make_task, memory_estimate
 from .step import reset_info, step_batch, vector_info
 
 __all__ = ["MRQuarterCarVectorEnv"]
+
+_GENERATOR_BYTES = 2048  # a numpy Generator with its bit generator, generously
 
 
 class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
@@ -90,6 +93,10 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
         self.task = make_task(**task)
         self.num_envs = int(num_envs)
         self.task.check_road_count(self.num_envs)
+        # the batched spaces' bounds and a generator per sub-env come on top of the simulation
+        per_env = 8 * (len(self.task.observation_names) + 1) + _GENERATOR_BYTES
+        check_fits(f"{self.num_envs:,} sub-envs", memory_estimate(self.task, self.num_envs) + self.num_envs * per_env,
+                   "lower num_envs, preview_time / preview_points or the duration of tabulated roads")
         self.max_steps = self.task.n_steps
         if max_episode_steps is not None:
             if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) \

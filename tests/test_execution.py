@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from benchmarks.compare import cli as compare_policies
-from benchmarks.execution import Execution, UnitStore, run_units, unit_key
+from benchmarks.execution.runner import Execution, run_units
+from benchmarks.execution.store import UnitStore, unit_key
 
 COMPARED = ("results.csv", "results.json", "table.md")
 QUICK = ["--quick", "--no-progress", "--limit", "off"]

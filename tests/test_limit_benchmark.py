@@ -20,7 +20,7 @@ pytest.importorskip("casadi", reason='the limit needs CasADi: pip install "mr-su
 from benchmarks.compare import catalogue, cli as compare_policies  # noqa: E402
 from benchmarks.limit import units as limit  # noqa: E402
 from benchmarks.compare.gap import GAP_METRICS, gap_rows, gap_shares, shares  # noqa: E402
-from benchmarks.execution import Execution, run_units  # noqa: E402
+from benchmarks.execution.runner import Execution, run_units  # noqa: E402
 from benchmarks.limit.rows import benchmark_limit, solve_limits, suite_units  # noqa: E402
 from benchmarks.limit.units import LIMIT_ROWS, LimitCache, LimitUnit, solve_unit  # noqa: E402
 from mr_suspension_env import Bump, ISO8608, PolynomialMRDamper, QuarterCarParams  # noqa: E402

@@ -43,16 +43,16 @@ from pathlib import Path
 
 from controllers.agents import AgentFolder, benchmark_agents, shipped_agent_folders
 from mr_suspension_env.evaluation import RECORD_KEYS, EvaluationResult
-from mr_suspension_env.memory import check_fits
-from mr_suspension_env.simulation import make_task
+from mr_suspension_env.memory import AllocationRefused, check_fits
+from mr_suspension_env.simulation import make_task, memory_estimate
 from mr_suspension_env.suites import QUICK_SUITE, ROAD_CASES, ROAD_SUITE, suite_index
 
 from benchmarks.cli import Parser, UsageError, check_distinct, check_output_folder, count, guarded, positive_float
 from benchmarks.compare.catalogue import BENCHMARK_OBSERVATION, policy_names, road_knowledge
 from benchmarks.compare.report import write_outputs
 from benchmarks.compare.units import PLOT_ROADS, run_policies
-from benchmarks.execution import (EXECUTION_DESTS, Execution, RunLock, add_execution_arguments,
-                                  execution_from_args)
+from benchmarks.execution.runner import EXECUTION_DESTS, Execution, add_execution_arguments, execution_from_args
+from benchmarks.execution.store import RunLock
 from benchmarks.limit.rows import add_limit_arguments, benchmark_limit
 from benchmarks.limit.units import LIMIT_ROWS
 from benchmarks.reporting import RUNS, add_output_arguments, output_folder
@@ -120,13 +120,19 @@ def _episode_check(parser: Parser, duration: float) -> None:
                      "the episode metrics need at least two")
 
 
-def _records_fit(policies: Sequence[str], roads: Sequence[str], n_seeds: int, duration: float) -> None:
-    """Refuse a run whose recorded signals (the plot roads' per-step records) cannot fit in memory."""
-    steps = make_task(duration=duration).n_steps
+def _fits(policies: Sequence[str], roads: Sequence[str], n_seeds: int, duration: float,
+          unit_roads: int | None) -> None:
+    """Refuse a run that cannot fit in memory: a unit's vector env (its tabulated roads grow with
+    the duration) or the recorded signals of every policy on the plot roads."""
+    size = len(roads) if unit_roads is None else min(unit_roads, len(roads))
+    cars = [ROAD_CASES[name].road for name in roads[:size] for _ in range(n_seeds)]
+    task = make_task(duration=duration, road=cars, observation=BENCHMARK_OBSERVATION)
+    steps = task.n_steps
     recorded = sum(name in PLOT_ROADS for name in roads)
-    check_fits(f"{len(policies)} policies x {recorded} recorded roads x {n_seeds} seeds x {steps:,} steps",
-               len(policies) * recorded * n_seeds * steps * len(RECORD_KEYS) * 8 * 2,
-               "lower --duration, --seeds or the policies")
+    check_fits(f"a unit of {len(cars)} cars and the records of {len(policies)} policies x {recorded} roads x "
+               f"{n_seeds} seeds x {steps:,} steps",
+               memory_estimate(task, len(cars)) + len(policies) * recorded * n_seeds * steps * len(RECORD_KEYS) * 16,
+               "lower --duration, --seeds, --unit-roads or the policies")
 
 
 def cli(argv: Sequence[str] | None = None) -> dict[str, EvaluationResult]:
@@ -170,8 +176,8 @@ def cli(argv: Sequence[str] | None = None) -> dict[str, EvaluationResult]:
     policies = args.policies or (list(QUICK_POLICIES) if args.quick else all_policies)
     n_seeds = args.seeds or (2 if args.quick else 5)
     try:
-        _records_fit(policies, roads, n_seeds, args.duration)
-    except MemoryError as error:
+        _fits(policies, roads, n_seeds, args.duration, args.unit_roads)
+    except AllocationRefused as error:
         parser.error(str(error))
     # finished units, for a resumed run (runs/, never the committed reference folder)
     units_folder = (RUNS / "compare" if args.update_reference else out) / "units"

@@ -139,8 +139,9 @@ def _plots(results: dict[str, EvaluationResult], out: Path) -> None:
         for ax, metric in zip(axes, ("body_acc_wk_rms", "dlc", "deflection_rms")):
             ref = results[REFERENCE].metrics[metric].astype(np.float64).mean(axis=1)
             for name in names:
-                ax.plot(cases, results[name].metrics[metric].astype(np.float64).mean(axis=1) / ref,
-                        marker="o", label=name)
+                with np.errstate(divide="ignore", invalid="ignore"):  # a road that has not begun: 0 / 0
+                    relative = results[name].metrics[metric].astype(np.float64).mean(axis=1) / ref
+                ax.plot(cases, relative, marker="o", label=name)
             ax.axhline(1.0, color="k", lw=0.8)
             ax.set_ylabel(f"{metric} / {REFERENCE}")
         axes[-1].tick_params(axis="x", rotation=60)

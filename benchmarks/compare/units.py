@@ -25,7 +25,8 @@ from mr_suspension_env.evaluation import RECORD_KEYS, EvaluationResult, evaluate
 from mr_suspension_env.suites import ROAD_SUITE
 
 from benchmarks.compare.catalogue import env_kwargs_for, policy_factories
-from benchmarks.execution import Execution, UnitStore, run_units, unit_key
+from benchmarks.execution.runner import Execution, run_units
+from benchmarks.execution.store import UnitStore, unit_key
 
 __all__ = ["PolicyUnit", "PLOT_ROADS", "policy_units", "evaluate_unit", "run_policies"]
 

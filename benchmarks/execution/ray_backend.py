@@ -3,22 +3,26 @@
 ``connect`` joins the cluster at an address (``HOST:PORT`` or ``auto``) or starts a Ray here.
 An address that nothing answers on fails within ``timeout`` seconds with one line
 (:class:`RayUnavailable`), as does ``auto`` with no cluster running; a Ray started here is shut
-down when the run ends, on an error or Ctrl-C too, and its processes share the driver's fate
-(Ray starts them so), so a killed driver leaves none of them behind.
+down when the run ends, on an error or Ctrl-C too; if the driver is killed first, a watchdog
+(``benchmarks.execution.watchdog``) kills what it started, so none of Ray's processes outlive it.
 """
 
 from __future__ import annotations
 
+import os
 import signal
 import socket
+import subprocess
+import sys
 import threading
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
 
 from benchmarks.cli import UsageError
 
-__all__ = ["require_ray", "connect", "run_on_ray", "RayUnavailable", "init_ray"]
+__all__ = ["require_ray", "connect", "disconnect", "run_on_ray", "RayUnavailable", "init_ray", "check_reachable"]
 
 
 class RayUnavailable(UsageError):
@@ -35,7 +39,7 @@ def require_ray() -> Any:
     return ray
 
 
-def _check_reachable(address: str, timeout: float) -> None:
+def check_reachable(address: str, timeout: float) -> None:
     """RayUnavailable unless ``HOST:PORT`` accepts a TCP connection within ``timeout`` s."""
     host, sep, port = address.rpartition(":")
     if address.startswith("ray://") or not sep:
@@ -82,7 +86,7 @@ def connect(address: str | None = None, num_cpus: int | None = None, timeout: fl
     if address is not None and num_cpus is not None:
         raise ValueError("num_cpus sets up a local Ray; a cluster at an address has its own CPUs")
     if address not in (None, "auto", "local"):
-        _check_reachable(address, timeout)
+        check_reachable(address, timeout)
     target = address or "local"
     try:
         with _deadline(timeout, f"connecting to Ray at {target}"):
@@ -91,7 +95,28 @@ def connect(address: str | None = None, num_cpus: int | None = None, timeout: fl
         first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
         raise RayUnavailable(f"cannot connect to Ray at {target}: {first}; start a cluster with "
                              "`ray start --head`, or drop --ray-address to start Ray here") from None
-    return address is None or address == "local"
+    started = address is None or address == "local"
+    if started and Path("/proc").is_dir():
+        global _WATCHDOG
+        _WATCHDOG = subprocess.Popen([sys.executable, "-m", "benchmarks.execution.watchdog", str(os.getpid())],
+                                     stdin=subprocess.PIPE, start_new_session=True)
+    return started
+
+
+def disconnect() -> None:
+    """Shut down the Ray this process started (``connect`` returned True) and its watchdog."""
+    global _WATCHDOG
+    require_ray().shutdown()
+    if _WATCHDOG is not None:
+        assert _WATCHDOG.stdin is not None
+        _WATCHDOG.stdin.close()  # the driver lives: the watchdog exits without killing anything
+        _WATCHDOG.wait(timeout=10)
+        _WATCHDOG = None
+
+
+#: The watchdog of a Ray started here (``benchmarks.execution.watchdog``): if this process dies
+#: without ``disconnect``, it kills what Ray started.
+_WATCHDOG: subprocess.Popen[bytes] | None = None
 
 
 #: The former name of :func:`connect`.
@@ -129,4 +154,4 @@ def run_on_ray(fn: Callable[[Any], Any], units: Sequence[Any], pending: Sequence
                 ray.cancel(ref, force=True)
     finally:
         if started_here:
-            ray.shutdown()
+            disconnect()

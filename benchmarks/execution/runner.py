@@ -21,23 +21,24 @@ missing units, so the final results are those of an undisturbed run.
 from __future__ import annotations
 
 import argparse
-import ctypes
-import ctypes.util
 import math
 import os
-import signal
+import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
-from benchmarks.execution.ray_backend import RayUnavailable, require_ray, run_on_ray
+from benchmarks.execution.ray_backend import RayUnavailable, check_reachable, require_ray, run_on_ray
 from benchmarks.execution.store import UnitStore
+from benchmarks.execution.worker import die_with_driver
 from benchmarks.cli import count, positive_float
 
 __all__ = ["BACKENDS", "Execution", "run_units", "available_cpus", "add_execution_arguments",
            "EXECUTION_DESTS"]
 
 BACKENDS = ("serial", "processes", "ray")
+#: A Ray address: auto (the cluster on this machine), HOST:PORT or ray://HOST:PORT (Ray Client).
+_ADDRESS = re.compile(r"auto|(ray://)?[A-Za-z0-9_.\-\[\]:]+:[0-9]{1,5}")
 U = TypeVar("U")
 R = TypeVar("R")
 
@@ -69,6 +70,9 @@ class Execution:
                                          or self.workers < 1):
             raise ValueError(f"workers must be an int >= 1 (or None: the CPUs available), got {self.workers!r}")
         if self.ray_address is not None:
+            if not _ADDRESS.fullmatch(str(self.ray_address)):
+                raise ValueError(f"--ray-address must be HOST:PORT (what `ray start --head` prints), ray://HOST:PORT "
+                                 f"or auto, got {self.ray_address!r}")
             if self.backend != "ray":
                 raise ValueError("a Ray address needs the ray backend (--backend ray)")
             if self.workers is not None:
@@ -166,7 +170,7 @@ def _run_on_processes(fn: Callable[[Any], Any], units: Sequence[Any], pending: S
     saved = {name: os.environ.get(name) for name in threads}
     os.environ.update({name: "1" for name in threads})
     try:
-        with ProcessPoolExecutor(max_workers=min(workers, len(pending)), initializer=_die_with_driver,
+        with ProcessPoolExecutor(max_workers=min(workers, len(pending)), initializer=die_with_driver,
                                  mp_context=multiprocessing.get_context("spawn")) as pool:
             futures = {pool.submit(fn, units[i]): i for i in pending}
             try:
@@ -184,19 +188,6 @@ def _run_on_processes(fn: Callable[[Any], Any], units: Sequence[Any], pending: S
             else:
                 os.environ[name] = value
 
-
-def _die_with_driver() -> None:
-    """A worker process's initializer: the kernel kills it when the driver dies (Linux's parent
-    death signal), so that a killed run leaves no worker computing; Ctrl-C is the driver's."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
-    except (OSError, AttributeError):  # not Linux: the pool's own shutdown is all there is
-        pass
-
-
-_PR_SET_PDEATHSIG = 1
 
 #: The argparse dests of add_execution_arguments: they change where units run, not the results.
 EXECUTION_DESTS = ("backend", "ray_address", "workers", "ray_timeout")
@@ -223,7 +214,10 @@ def add_execution_arguments(parser: argparse.ArgumentParser, *, workers_help: st
 def execution_from_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Execution:
     """The :class:`Execution` of parsed execution arguments; a bad combination is one line, exit 2."""
     try:
-        return Execution(backend=args.backend, workers=args.workers, ray_address=args.ray_address,
-                         ray_timeout=args.ray_timeout)
+        execution = Execution(backend=args.backend, workers=args.workers, ray_address=args.ray_address,
+                              ray_timeout=args.ray_timeout)
+        if execution.ray_address not in (None, "auto"):
+            check_reachable(execution.ray_address, execution.ray_timeout)  # before any work is done
     except (ValueError, RayUnavailable) as error:
         parser.error(str(error))
+    return execution

@@ -33,7 +33,7 @@ from mr_suspension_env.evaluation import EvaluationResult, evaluate_policy_on_su
 from mr_suspension_env.seeds import evaluation_seed
 from mr_suspension_env.suites import RoadCase
 
-from benchmarks.execution import Execution, run_units
+from benchmarks.execution.runner import Execution, run_units
 from benchmarks.limit.units import (DEFAULT_CACHE, LIMIT_ROWS, LimitCache, LimitSolution, LimitUnit, as_arrays,
                                     from_arrays, replay_tolerance, solved_arrays)
 

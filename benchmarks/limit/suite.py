@@ -29,7 +29,7 @@ import numpy as np
 from mr_suspension_env.suites import ROAD_SUITE
 
 from benchmarks.cli import Parser, count, guarded, positive_float
-from benchmarks.execution import add_execution_arguments, execution_from_args
+from benchmarks.execution.runner import add_execution_arguments, execution_from_args
 from benchmarks.limit.rows import add_limit_arguments, solve_limits, suite_units
 from benchmarks.limit.units import LIMIT_ROWS, LimitCache
 

@@ -33,7 +33,7 @@ from mr_suspension_env.params import QuarterCarParams
 from mr_suspension_env.roads import Road
 from mr_suspension_env.simulation import SuspensionTask
 
-from benchmarks.execution import UnitStore
+from benchmarks.execution.store import UnitStore
 from benchmarks.reporting import RUNS
 
 __all__ = ["LIMIT_ROWS", "LimitUnit", "LimitSolution", "LimitCache", "DEFAULT_CACHE", "FORMULATION",

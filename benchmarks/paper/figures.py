@@ -41,7 +41,8 @@ from mr_suspension_env import LinearDamper, PolynomialMRDamper, QuarterCarParams
 from mr_suspension_env.frequency_response import frequency_response
 
 from benchmarks.cli import Parser, UsageError, check_output_folder, guarded
-from benchmarks.execution import EXECUTION_DESTS, RunLock, add_execution_arguments, execution_from_args
+from benchmarks.execution.runner import EXECUTION_DESTS, add_execution_arguments, execution_from_args
+from benchmarks.execution.store import RunLock
 from benchmarks.limit.rows import add_limit_arguments
 from benchmarks.paper.limit import compute_limit_gap, limit_gap_section
 from benchmarks.reporting import (add_output_arguments, display_path, markdown_table, output_folder, provenance,

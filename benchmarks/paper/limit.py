@@ -26,7 +26,7 @@ from mr_suspension_env.roads import Sine
 
 from benchmarks.compare.catalogue import BENCHMARK_OBSERVATION
 from benchmarks.compare.gap import GAP_METRICS, over_roads, shares
-from benchmarks.execution import Execution
+from benchmarks.execution.runner import Execution
 from benchmarks.limit.rows import benchmark_limit
 from benchmarks.reporting import markdown_table
 

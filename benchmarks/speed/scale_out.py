@@ -38,7 +38,8 @@ from mr_suspension_env.suites import ROAD_SUITE, suite_index
 from benchmarks.cli import Parser, count, guarded, positive_float
 from benchmarks.compare.catalogue import BENCHMARK_OBSERVATION, policy_names
 from benchmarks.compare.units import evaluate_unit, policy_units, run_policies
-from benchmarks.execution import Execution, available_cpus, connect, require_ray, run_units
+from benchmarks.execution.ray_backend import connect, disconnect
+from benchmarks.execution.runner import Execution, available_cpus, run_units
 from benchmarks.limit.rows import solve_limits, suite_units
 from benchmarks.limit.units import LimitCache
 from benchmarks.reporting import RUNS, markdown_table, write_atomic, write_json
@@ -80,14 +81,13 @@ def _unit_costs(unit_roads: int | None) -> list[float]:
     agents = benchmark_agents(shipped_agent_folders(), shipped=True)
     units = policy_units(policy_names(agents), [c.name for c in ROAD_SUITE], 5, 10.0, BENCHMARK_OBSERVATION,
                          agents, unit_roads)
-    ray = require_ray()
     connect(None, 1)
     on_ray = Execution(backend="ray")
     try:
         run_units(_unit_seconds, units[:1], on_ray)  # the worker's imports and compiles
         return [float(r["seconds"]) for r in run_units(_unit_seconds, units, on_ray)]
     finally:
-        ray.shutdown()
+        disconnect()
 
 
 def project(costs: Sequence[float], task_overhead: float, startup: float, cpus: int) -> dict[str, float]:
@@ -124,7 +124,6 @@ def _main(argv: Sequence[str] | None) -> dict[str, Any]:
     parser.add_argument("--no-limit", action="store_true", help="skip the limit's solves")
     parser.add_argument("--out", type=Path, default=RUNS / "ray_speed")
     args = parser.parse_args(argv)
-    ray = require_ray()
     on_ray = Execution(backend="ray")
     record: dict[str, Any] = {"workers": args.workers}
 
@@ -136,7 +135,7 @@ def _main(argv: Sequence[str] | None) -> dict[str, Any]:
     n_noop = 2000
     elapsed, _ = _timed(lambda: run_units(_noop, range(n_noop), on_ray))
     record["ray_task_overhead_s"] = elapsed / n_noop
-    record["ray_shutdown_s"], _ = _timed(ray.shutdown)
+    record["ray_shutdown_s"], _ = _timed(disconnect)
 
     # the full suite
     _suite(None)  # warm this process (imports, compiled kernels, the agent's files)
@@ -147,7 +146,7 @@ def _main(argv: Sequence[str] | None) -> dict[str, Any]:
         connect(None, args.workers)
         run_units(_noop, [0], on_ray)  # a running Ray with started workers, as on a cluster
         warm_s, warm = _timed(lambda: _suite(unit_roads, on_ray))
-        ray.shutdown()
+        disconnect()
         if not (_same(serial, cold) and _same(serial, warm)):
             raise RuntimeError("the Ray backend's results differ from the serial ones")
         rows.append({"unit_roads": unit_roads, "serial_s": serial_s, "ray_started_here_s": cold_s,

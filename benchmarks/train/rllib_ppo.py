@@ -25,7 +25,7 @@ import numpy as np
 
 import mr_suspension_env  # noqa: F401  (registers the env)
 
-from benchmarks.execution import connect
+from benchmarks.execution.ray_backend import connect
 
 __all__ = ["ENV", "build", "policy_currents", "main"]
 

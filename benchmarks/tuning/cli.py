@@ -41,7 +41,8 @@ from mr_suspension_env.seeds import TUNING_SEED_BASE
 from mr_suspension_env.suites import TUNING_ROADS
 
 from benchmarks.cli import Parser, check_output_folder, count, guarded, UsageError
-from benchmarks.execution import EXECUTION_DESTS, Execution, RunLock, add_execution_arguments, execution_from_args
+from benchmarks.execution.runner import EXECUTION_DESTS, Execution, add_execution_arguments, execution_from_args
+from benchmarks.execution.store import RunLock
 from benchmarks.reporting import add_output_arguments, markdown_table, output_folder, provenance, write_atomic, write_json
 from benchmarks.tuning.points import GRIDS, REFERENCE, score_point, tune
 from benchmarks.tuning.search import SEARCHES, search

@@ -22,7 +22,7 @@ from mr_suspension_env.seeds import tuning_seed
 from mr_suspension_env.suites import TUNING_ROADS
 
 from benchmarks.compare.catalogue import BENCHMARK_OBSERVATION
-from benchmarks.execution import Execution, run_units
+from benchmarks.execution.runner import Execution, run_units
 
 __all__ = ["GRIDS", "REFERENCE", "tuning_seeds", "score", "score_point", "grid_points", "tune"]
 

@@ -29,7 +29,8 @@ from mr_suspension_env.evaluation import evaluate_policy_on_suite
 from mr_suspension_env.suites import TUNING_ROADS
 
 from benchmarks.compare.catalogue import BENCHMARK_OBSERVATION
-from benchmarks.execution import Execution, connect, require_ray
+from benchmarks.execution.ray_backend import connect, require_ray
+from benchmarks.execution.runner import Execution
 from benchmarks.tuning.points import GRIDS, tuning_seeds
 
 __all__ = ["SEARCHES", "PENALTY", "search_space", "trial", "search"]

@@ -151,7 +151,8 @@ class SB3AgentPolicy:
             with warnings.catch_warnings():  # SB3 warns spuriously about n_steps when loading n-step models
                 warnings.filterwarnings("ignore", message=r"`n_steps=\d+` is ignored")
                 model = algorithm.load(str(model_path), device=device, custom_objects=custom)
-        except (zipfile.BadZipFile, KeyError, EOFError, RuntimeError, ValueError, TypeError) as error:
+        except (zipfile.BadZipFile, pickle.UnpicklingError, KeyError, EOFError, OSError, RuntimeError, ValueError,
+                TypeError) as error:
             raise AgentFileError(f"{model_path} does not load as a {name} model ({type(error).__name__}: "
                                  f"{str(error)[:200]})") from None
         space = model.observation_space

@@ -45,7 +45,7 @@ from mr_suspension_env.suites import HELD_OUT_SUITE, training_roads
 
 from benchmarks.cli import (Parser, UsageError, check_output_folder, count, explicit_dests, guarded, json_object,
                             names, positive_float, seed_list)
-from benchmarks.execution import RunLock
+from benchmarks.execution.store import RunLock
 from benchmarks.reporting import REPOSITORY, RUNS, display_path, markdown_table, write_atomic
 from benchmarks.train.ars.search import (DEFAULT_ARS_OBSERVATION, ARSConfig, ARSResult, ARSState, loop_throughput,
                                          train, training_env)

@@ -53,7 +53,7 @@ from mr_suspension_env.simulation import make_task
 
 from benchmarks.cli import (Parser, UsageError, boolean, check_output_folder, count, explicit_dests, finite_float,
                             fraction, guarded, json_object, names, nonnegative_float, positive_float)
-from benchmarks.execution import RunLock
+from benchmarks.execution.store import RunLock
 from benchmarks.reporting import RUNS, display_path, output_folder
 from benchmarks.train.held_out import held_out_comparison
 from benchmarks.train.run_folder import RUN_CONFIG, RUN_RECORD, check_resume, prepare

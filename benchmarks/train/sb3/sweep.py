@@ -24,7 +24,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from benchmarks.execution import connect, require_ray
+from benchmarks.execution.ray_backend import connect, require_ray
 from benchmarks.train.sb3.cli import main as train
 from benchmarks.reporting import RUNS, markdown_table, write_atomic, write_json
 
