@@ -56,7 +56,8 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
 
     ``Box(0, I_max, (1,), float32)``: the commanded coil current [A], I_max = 3 A. Values outside
     are clipped to the box and counted (``info["action_clipped"]``, ``info["clipped_actions"]``);
-    NaN, inf or an action of another shape raise ``ValueError``. With a damper ``time_constant``
+    any real dtype is taken (float16 to float64, integers); NaN, inf or an action of another
+    shape raise ``ValueError``, a complex, boolean or non-numeric one ``TypeError``. With a damper ``time_constant``
     the applied current follows the command with a first-order lag.
     ``action="force"``: ``Box(-max_force, max_force, (1,), float32)``, the desired damper force
     [N] (``max_force`` 4000 N by default), realised as the current whose force at the deflection
@@ -110,7 +111,8 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
     ``gym.make(..., duration=30.0)``, a spec round trip and rl_zoo3's ``--env-kwargs`` give
     30 s episodes, and ``env.spec.max_episode_steps`` is None (a value there would make
     ``gym.make(spec, duration=...)`` add a TimeLimit of the old length). Termination only if the
-    state becomes non-finite (``info["non_finite_state"]``); non-finite observation entries
+    state, or the reward (an overflowing weight), becomes non-finite
+    (``info["non_finite_state"]``); non-finite observation entries
     are then returned as 0, the reward is ``NON_FINITE_REWARD`` (-1e6), reported as the term
     ``info["reward_non_finite"]`` with the other terms 0.
 
@@ -128,7 +130,14 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
     - ``observation_noise``: sensor noise std per observed name or entry.
     - ``action``: ``"current"`` (default) or ``"force"``; ``max_force`` [N] with the latter.
     - ``reward_weights``: a mapping of cost term to weight (missing terms take the defaults).
-    - ``render_mode``: ``None`` or ``"rgb_array"`` (a drawing of the car on the road).
+    - ``render_mode``: ``None`` or ``"rgb_array"`` (a drawing of the car on the road); there is no
+      native window: ``gym.make(..., render_mode="human")`` shows the frames through Gymnasium's
+      ``HumanRendering`` wrapper (pygame).
+
+    Refused at construction, naming the argument: a ``sim_dt`` outside RK4's stability region or
+    at which the ISO 2631-1 Wk filter cannot run at the physics rate (from 0.04 s, or below about
+    1e-8 s), a noise std above 1e30, a size that cannot fit in memory (``AllocationRefused``); a
+    road with content above the Nyquist rate 1 / sim_dt of the half-step grid warns.
 
     Every step's info: ``body_acc`` [m/s^2], ``deflection`` [m], ``tire_force`` [N] (dynamic),
     ``current`` [A] (applied), ``road_height`` [m], the ``reward_<term>`` values, ``time`` [s],
@@ -144,7 +153,12 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
       term (a_w^2) and the ``wk_state`` observation; the default reward is now Wk-weighted
       (comfort_wk 1, road_holding 1, working_space 1, effort 0.01; the unweighted comfort
       term, 1 before, is 0: pass ``reward_weights`` for the old reward); road preview,
-      observation noise and the force action as options.
+      observation noise and the force action as options. Hardening (no result of a valid task
+      changes): a non-finite reward terminates as a non-finite state does; complex, boolean and
+      non-numeric actions raise ``TypeError`` (before: ``ValueError``, or a silent cast of a
+      complex action); ``reset(options=...)`` must be a mapping; a ``sim_dt`` at which the Wk
+      filter is unstable (>= 0.04 s) or loses its gain (< about 1e-8 s) is refused (before: an
+      a_w of inf or NaN); aliased roads warn; sizes that cannot fit are refused up front.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 200}

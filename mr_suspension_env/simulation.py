@@ -385,9 +385,10 @@ MAX_NOISE_STD = 1e30
 
 
 def _wk_sections(sim_dt: float) -> NDArray[np.float64]:
-    """The Wk filter at the physics rate (read-only), checked: ValueError if sim_dt is so small
-    that it cannot be built or its gain strays more than WK_TOLERANCE from ISO 2631-1's Wk
-    (rounding in the bilinear sections, below about 1e-8 s). Below a 200 Hz
+    """The Wk filter at the physics rate (read-only), checked: ValueError if sim_dt is so coarse
+    that the filter is unstable (from 0.04 s) or so small that it cannot be built or its gain
+    strays more than WK_TOLERANCE from ISO 2631-1's Wk (rounding in the bilinear sections, below
+    about 1e-8 s). Below a 200 Hz
     physics rate its 100 Hz band limit lies beyond Nyquist and is left out."""
     problem = f"sim_dt = {sim_dt!r} s is too small for the ISO 2631-1 Wk filter run at the physics rate"
     with warnings.catch_warnings():
@@ -398,6 +399,10 @@ def _wk_sections(sim_dt: float) -> NDArray[np.float64]:
             _, gain = signal.sosfreqz(sections, worN=frequencies, fs=1.0 / sim_dt)
         except (ValueError, FloatingPointError, ZeroDivisionError, Warning) as error:
             raise ValueError(f"{problem}: its sections cannot be built ({error}); use sim_dt >= 1e-6 s") from None
+    if np.max(np.abs(signal.sos2zpk(sections)[1])) >= 1.0 - 1e-9:
+        raise ValueError(f"sim_dt = {sim_dt!r} s is too coarse for the ISO 2631-1 Wk filter run at the physics rate: "
+                         f"its 12.5 Hz a-v transition lies at or above the Nyquist rate {0.5 / sim_dt:g} Hz and the "
+                         "filter is unstable; use sim_dt < 0.04 s")
     error = np.abs(np.abs(gain) / np.abs(wk_response(frequencies)) - 1.0)
     # a coarse physics rate samples Wk less well (metrics.wk_bilinear_sos documents by how much);
     # a tiny one loses it to rounding: that is refused
@@ -539,6 +544,14 @@ class Simulation:
         state = self.__dict__.copy()
         state["_block"] = None  # a compiled entry point: looked up again after unpickling
         return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        # unpickled arrays are writable: the constants read-only again, so that the kernel's
+        # compiled types (read-only arrays are their own type) are those of a new Simulation
+        for array in (self.plant.damper_table, self.plant.weights, self.plant.wk_sections,
+                      self.cars.observation_index):
+            array.setflags(write=False)
 
     # ------------------------------------------------------------------ roads
 

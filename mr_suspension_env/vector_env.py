@@ -70,7 +70,8 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
 
     ## Version History
 
-    - v0: initial release; second pass as the single env's (see there).
+    - v0: initial release; second pass and hardening as the single env's (see there); every
+      real action dtype (float16 included) is taken as in the single env.
     """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}

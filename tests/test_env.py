@@ -223,12 +223,13 @@ def test_action_clipping_is_counted() -> None:
     assert info["action_clipped"] is False and info["clipped_actions"] == 2
 
 
-@pytest.mark.parametrize("action", [np.array([np.nan], np.float32), np.array([np.inf]), np.zeros(2),
-                                    np.zeros((1, 1)), "one", [None]])
-def test_bad_actions_raise(action) -> None:
+@pytest.mark.parametrize(("action", "error"), [(np.array([np.nan], np.float32), ValueError), (np.array([np.inf]), ValueError),
+                                             (np.zeros(2), ValueError), (np.zeros((1, 1)), ValueError),
+                                             ("one", TypeError), ([None], TypeError)])
+def test_bad_actions_raise(action, error) -> None:
     env = MRQuarterCarEnv()
     env.reset(seed=0)
-    with pytest.raises(ValueError):
+    with pytest.raises(error):
         env.step(action)
 
 

@@ -54,7 +54,8 @@ def test_summarise_matches_the_t_interval() -> None:
     mean, half = summarise(values)
     assert mean == 2.5
     assert half == pytest.approx(3.182446305284263 * np.std(values, ddof=1) / 2.0)  # t(0.975, 3)
-    assert summarise(np.array([5.0])) == (5.0, 0.0)
+    mean, half = summarise(np.array([5.0]))
+    assert mean == 5.0 and np.isnan(half)  # one sample: no interval
 
 
 def test_first_harmonic_of_a_known_signal() -> None:

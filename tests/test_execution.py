@@ -81,6 +81,7 @@ def _unit_files(folder: Path) -> dict[str, int]:
     return {path.name: path.stat().st_mtime_ns for path in (folder / "units").glob("*.npz")}
 
 
+@pytest.mark.slow
 def test_interrupted_run_resumes_without_recomputing(serial_quick: dict[str, bytes], tmp_path: Path) -> None:
     """Kill a serial run after its first stored units; the rerun loads them and computes the rest."""
     command = [sys.executable, "-m", "benchmarks.compare.cli", *QUICK, "--out", str(tmp_path),
@@ -148,6 +149,7 @@ def _kill_first_running_unit(stop: threading.Event, killed: list[int]) -> None:
         time.sleep(0.002)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/cmdline").exists(), reason="finds the worker through /proc")
 def test_ray_local_with_a_killed_worker_writes_the_serial_files(serial_quick: dict[str, bytes],
                                                                 tmp_path: Path) -> None:

@@ -163,6 +163,7 @@ def _feedback_policies() -> list[str]:
     return [name for name in catalogue.policy_names({}) if "feedback" in road_knowledge(name)]
 
 
+@pytest.mark.slow
 def test_the_limit_beats_every_feedback_policy_on_the_quick_suite(tmp_path: Path) -> None:
     """mr-compare-policies --quick (1.2 s roads, 2 seeds) --limit on: per realisation, limit-wk's
     a_w and limit-rms's RMS z_s'' are at most every feedback policy's (within the solver's

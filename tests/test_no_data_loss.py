@@ -36,6 +36,7 @@ QUICK = ["--quick", "--no-progress", "--limit", "off", "--policies", "passive-0A
 
 # ------------------------------------------------------------------------------ finished runs
 
+@pytest.mark.slow
 def test_a_new_ars_run_never_replaces_a_finished_one(tmp_path: Path, refused) -> None:
     assert train_ars.main([*ARS_TINY, "--out", str(tmp_path)]) == 0
     before = {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.is_file()}
@@ -54,6 +55,7 @@ def test_resume_refuses_another_configuration_naming_the_fields(tmp_path: Path, 
     assert "delta_std" not in message  # only the fields that differ
 
 
+@pytest.mark.slow
 def test_sb3_runs_are_refused_over_a_finished_run_and_resumed_only_alike(tmp_path: Path, refused) -> None:
     pytest.importorskip("stable_baselines3")
     from benchmarks.train.sb3 import cli as train_agent
@@ -132,6 +134,7 @@ def test_a_unit_file_is_refused_under_another_key(tmp_path: Path, capsys: pytest
     assert "holds the unit 'a--1', not 'b--2'" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_the_limit_cache_recomputes_a_corrupt_solution(tmp_path: Path) -> None:
     pytest.importorskip("casadi")
     units = suite_units([RoadCase("iso", ISO8608("C", speed=20.0), "")], [500], 1, 0.2, objectives=("body_acc_rms",))
@@ -162,6 +165,7 @@ def test_an_interrupted_ars_run_resumes_to_the_same_weights(tmp_path: Path) -> N
     assert resumed.curve == whole.curve
 
 
+@pytest.mark.slow
 def test_mr_train_ars_keeps_its_progress_on_sigint_and_resumes(tmp_path: Path) -> None:
     command = [sys.executable, "-m", "benchmarks.train.ars", "--iterations", "400", "--directions", "2",
                "--top-directions", "2", "--roads", "3", "--episode-duration", "0.5", "--eval-every", "1",

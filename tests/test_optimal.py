@@ -79,6 +79,7 @@ def test_the_damper_expression_is_damper_force(damper) -> None:
         np.testing.assert_allclose(ours, kernel, rtol=1e-12, atol=1e-9)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("objective", list(OBJECTIVES))
 @pytest.mark.parametrize("road_name", list(ROADS))
 def test_the_bound_beats_every_classical_law_and_replays_exactly(road_name: str, objective: str) -> None:
@@ -113,6 +114,7 @@ def test_a_linear_damper_has_nothing_to_optimise() -> None:
         result.passive_value, rel=1e-9)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("objective", list(OBJECTIVES))
 def test_no_random_perturbation_improves_the_bound(objective: str) -> None:
     """200 random perturbations of the optimal sequence (sizes 1 mA to 1 A, projected into
@@ -131,6 +133,7 @@ def test_no_random_perturbation_improves_the_bound(objective: str) -> None:
     assert min(values) >= result.value * (1.0 - 1e-8), (min(values), result.value)
 
 
+@pytest.mark.slow
 def test_windows_come_within_one_percent_of_the_full_solve() -> None:
     """1.5 s windows overlapping by 0.75 s (about one body period) on a 3 s road: within
     1 % of the one full solve, and no better than it beyond the solver's tolerance."""
@@ -147,6 +150,7 @@ def test_windows_come_within_one_percent_of_the_full_solve() -> None:
     assert metrics["body_acc_rms"] ** 2 == pytest.approx(windowed.value, rel=1e-6)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="jit needs a C compiler (gcc)")
 def test_the_compiled_model_finds_the_same_optimum(tmp_path, monkeypatch: pytest.MonkeyPatch) -> None:
     """jit=True (the model and its derivatives compiled to C) reaches the same currents."""
@@ -160,6 +164,7 @@ def test_the_compiled_model_finds_the_same_optimum(tmp_path, monkeypatch: pytest
     assert compiled.value == pytest.approx(plain.value, rel=1e-12)
 
 
+@pytest.mark.slow
 def test_dlc_and_deflection_limits_hold_in_the_env() -> None:
     """With DLC <= passive 0 A's and |deflection| <= 90 % of the unconstrained optimum's
     peak, the replayed episode meets both limits (to 1e-6) and still beats passive."""

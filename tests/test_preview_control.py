@@ -100,6 +100,7 @@ def test_preview_lqr_bad_input() -> None:
         PreviewLQRController(env, preview_time=-0.1)
 
 
+@pytest.mark.slow
 def test_mpc_beats_feedback_laws_on_its_objective() -> None:
     pytest.importorskip("casadi")
     from controllers.mpc import MPCController

@@ -38,6 +38,7 @@ def _git(*args: str, cwd: Path) -> str:
     return subprocess.run(["git", *args], cwd=cwd, check=True, capture_output=True, text=True).stdout
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
 def test_first_readme_command_leaves_the_clone_clean(tmp_path: Path) -> None:
     clone = tmp_path / "clone"
@@ -62,3 +63,26 @@ def test_first_readme_command_leaves_the_clone_clean(tmp_path: Path) -> None:
     for name in ("table.md", "results.csv", "results.json"):
         assert (out / name).is_file(), name
     assert _git("check-ignore", "runs/compare/table.md", cwd=clone).strip() == "runs/compare/table.md"
+
+
+README = (ROOT / "README.md").read_text()
+
+
+def test_the_quick_start_runs() -> None:
+    block = re.search(r"## Quick start\n\n```python\n(.*?)```", README, re.S)
+    assert block is not None, "no python block under '## Quick start'"
+    exec(compile(block.group(1), "README.md quick start", "exec"), {})
+
+
+def test_ci_runs_the_readme_test_command() -> None:
+    after = README.split("On a fresh machine", 1)[1]
+    commands = re.search(r"```bash\n(.*?)```", after, re.S).group(1).splitlines()
+    test_command = commands[1].partition("&&")[2].strip()
+    assert test_command.startswith("python -m pytest") and "not slow" in test_command
+    assert test_command in (ROOT / ".ci" / "run").read_text()
+
+
+def test_the_readme_is_a_newcomers_page() -> None:
+    assert len(README.splitlines()) <= 150
+    for link in re.findall(r"\]\((docs/[\w./-]+)\)", README):
+        assert (ROOT / link).is_file(), link

@@ -329,7 +329,7 @@ def test_from_csv(tmp_path, text: str, delimiter: str | None) -> None:
 
 
 @pytest.mark.parametrize(("text", "match"), [
-    ("d,h\n0,0\n1,abc\n", "line 3: not numeric"),
+    ("d,h\n0,0\n1,abc\n", "line 3 is not numeric"),
     ("0,0,1\n1,2,3\n", "expected 2 columns"),
     ("d,h\n0,0\n", "at least 2 data rows"),
     ("0,0\n0,1\n", "strictly increasing"),

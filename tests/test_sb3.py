@@ -238,6 +238,7 @@ def tiny_agent(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
+@pytest.mark.slow
 def test_train_main_writes_the_agent_and_the_report(tiny_agent: Path):
     for name in ("model.zip", "vecnormalize.pkl", "observation_names.json", "TRAINING.md", "training.json"):
         assert (tiny_agent / name).is_file(), name
@@ -257,6 +258,7 @@ def test_train_main_writes_the_agent_and_the_report(tiny_agent: Path):
     assert len(list((tiny_agent / "checkpoints").glob("ckpt_*.json"))) == 2  # the last two are kept
 
 
+@pytest.mark.slow
 def test_resume_continues_from_the_last_checkpoint(tiny_agent: Path, tmp_path: Path):
     import shutil
 
@@ -269,6 +271,7 @@ def test_resume_continues_from_the_last_checkpoint(tiny_agent: Path, tmp_path: P
     assert record["evaluations"]["timesteps"][:3] == [2, 100, 200]  # the earlier evaluations are kept
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algo", ["td3", "ppo"])
 def test_other_algorithms_train(tmp_path: Path, algo: str):
     extra = ["--n-steps", "32"] if algo == "ppo" else []
@@ -284,6 +287,7 @@ def test_other_algorithms_train(tmp_path: Path, algo: str):
     assert action.shape == (1,) and 0.0 <= action[0] <= 3.0
 
 
+@pytest.mark.slow
 def test_warm_start_is_an_explicit_opt_in_and_named_in_the_agent(tmp_path: Path, refused):
     assert train_agent.main([*TINY, *WARM, "--eval-freq", "0", "--out", str(tmp_path)]) == 0
     record = json.loads((tmp_path / "training.json").read_text())
@@ -435,6 +439,7 @@ def _policy_weights(folder: Path) -> dict[str, np.ndarray]:
     return {k: v.detach().numpy().copy() for k, v in policy.model.policy.state_dict().items()}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algo", ["sac", "ppo"])
 def test_rerunning_with_the_same_seed_reproduces_the_weights(tmp_path: Path, algo: str):
     args = [*TINY, "--keep", "last", "--algo", algo]  # held-out evaluations included
@@ -452,6 +457,7 @@ def test_rerunning_with_the_same_seed_reproduces_the_weights(tmp_path: Path, alg
     assert not all(np.array_equal(runs["a"][k], runs["c"][k]) for k in runs["a"])
 
 
+@pytest.mark.slow
 def test_smoke_run_saves_reloads_and_evaluates_an_agent(tmp_path: Path):
     """A few thousand steps of SAC from scratch; the agent folder is reloaded and scored on the suite."""
     args = ["--total-steps", "2000", "--num-envs", "4", "--eval-envs", "2", "--eval-freq", "1000",

@@ -240,22 +240,25 @@ def test_nonlinear_free_response_at_the_boundary(model: QuarterCarModel) -> None
     amplitude = 1e-9  # a small deflection, at rest: the linear range of the MR damper
     start = np.array([amplitude, 0.0, -amplitude, 0.0, 0.0])
     steps = 3000
-    # just inside: the kernel itself (Simulation) on a flat road, the current held
     h = 0.999 * limit.sim_dt
-    sim = Simulation(SuspensionTask(damper=model.damper, road=Sine(0.0, 1.0), sim_dt=h,
-                                    control_dt=h, duration=steps * h), 1)
-    sim.reset_car(0, np.random.default_rng(0))
-    equilibrium = model.equilibrium(limit.current)
-    sim.state[:, 0] = equilibrium + start
-    sim.command[:] = limit.current
-    size = []
-    for _ in range(steps):
-        sim.advance()
-        size.append(np.max(np.abs(sim.state[:4, 0] - equilibrium[:4])))
     early = slice(0, steps // 10)
-    assert np.all(np.isfinite(size)) and max(size[steps // 2:]) < max(size[early])
     inside_rhs = rk4_free_response(model, limit.current, h, steps, start)
-    np.testing.assert_allclose(inside_rhs, size, rtol=1e-6, atol=1e-6 * max(size))  # same RK4
+    assert np.all(np.isfinite(inside_rhs)) and max(inside_rhs[steps // 2:]) < max(inside_rhs[early])
+    task = dict(damper=model.damper, road=Sine(0.0, 1.0), sim_dt=h, control_dt=h, duration=steps * h)
+    if h >= 0.04:  # the env also runs ISO 2631-1's Wk at sim_dt, which is unstable from 0.04 s
+        with pytest.raises(ValueError, match="too coarse for the ISO 2631-1 Wk filter"):
+            SuspensionTask(**task)
+    else:  # just inside: the kernel itself (Simulation) on a flat road, the current held
+        sim = Simulation(SuspensionTask(**task), 1)
+        sim.reset_car(0, np.random.default_rng(0))
+        equilibrium = model.equilibrium(limit.current)
+        sim.state[:, 0] = equilibrium + start
+        sim.command[:] = limit.current
+        size = []
+        for _ in range(steps):
+            sim.advance()
+            size.append(np.max(np.abs(sim.state[:4, 0] - equilibrium[:4])))
+        np.testing.assert_allclose(inside_rhs, size, rtol=1e-6, atol=1e-6 * max(size))  # same RK4
     # just outside: the same RK4 on the nonlinear rhs grows, steadily, by orders of magnitude
     outside = rk4_free_response(model, limit.current, 1.001 * limit.sim_dt, steps, start)
     assert outside[-1] > 1e3 * max(outside[early]) and outside[-1] > 10.0 * outside[steps // 2]

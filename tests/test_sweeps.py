@@ -30,6 +30,7 @@ def local_ray():
     ray.shutdown()
 
 
+@pytest.mark.slow
 def test_tune_grid_equals_the_serial_grid_and_restores(local_ray, tmp_path: Path) -> None:
     grid = tune_controllers.tune(["skyhook"], 2)
     ref = grid["reference"]
@@ -48,6 +49,7 @@ def test_tune_grid_equals_the_serial_grid_and_restores(local_ray, tmp_path: Path
     assert sorted(p.name for p in (tmp_path / "skyhook").glob("trial_*")) == trials  # nothing rerun
 
 
+@pytest.mark.slow
 def test_optuna_sampler_with_asha_stops_poor_points(local_ray, tmp_path: Path) -> None:
     pytest.importorskip("optuna", reason="the Optuna sampler needs optuna (the ray extra)")
     ref = tune_controllers.score_point((tune_controllers.REFERENCE, (), 2))

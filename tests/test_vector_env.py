@@ -145,11 +145,12 @@ def test_seed_list_and_reproducibility() -> None:
         a.reset(seed=[1, 2])
 
 
-@pytest.mark.parametrize("action", [np.zeros((3, 1)), np.zeros((2,)), np.full((2, 1), np.nan), "x"])
-def test_bad_actions_raise(action) -> None:
+@pytest.mark.parametrize(("action", "error"), [(np.zeros((3, 1)), ValueError), (np.zeros((2,)), ValueError),
+                                             (np.full((2, 1), np.nan), ValueError), ("x", TypeError)])
+def test_bad_actions_raise(action, error) -> None:
     vec = MRQuarterCarVectorEnv(2)
     vec.reset(seed=0)
-    with pytest.raises(ValueError):
+    with pytest.raises(error):
         vec.step(action)
 
 

@@ -1,7 +1,7 @@
 """How far the paper's two laws are from the offline optimal bound: a section of the paper report.
 
 The paper's sensitivity control (mu1 0.5, mu2 25) and skyhook (1500 N s/m), each as its share
-of the passive-to-limit improvement (``gap_report``), on two kinds of input:
+of the passive-to-limit improvement (``benchmarks.compare.gap``), on two kinds of input:
 
 * the paper's sinusoidal inputs: a 10 mm sine at a few frequencies across the paper's band, at
   its 1 kHz control rate, one ``SINE_DURATION`` episode from rest; J = RMS z_s'' over the

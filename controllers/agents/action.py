@@ -6,7 +6,7 @@ recommends); the env acts in its own box, ``[low, high]`` per action dimension: 
 The mapping is linear, ``env = low + (a + 1) / 2 * (high - low)``, with ``a`` clipped to [-1, 1];
 for the default current action that is ``I = (a + 1) / 2 * I_max``. One implementation serves the
 training adapter (``benchmarks.train.sb3.vec_env``) and the deployed agent
-(``controllers.sb3_agent.SB3AgentPolicy``), so both act identically.
+(``controllers.agents.sb3.SB3AgentPolicy``), so both act identically.
 """
 
 from __future__ import annotations

@@ -4,12 +4,12 @@ A linear agent folder holds two JSON files (no pickles: safe to load from anywhe
 
 * ``observation_names.json``: the signals the agent observes, in order, its algorithm
   (``"ars"``), its action box and the env options it was trained with (the schema of
-  :class:`controllers.sb3_agent.SB3AgentPolicy`'s file);
+  :class:`controllers.agents.sb3.SB3AgentPolicy`'s file);
 * ``linear_policy.json``: ``{"weights": [[...]], "obs_mean": [...], "obs_std": [...]}``.
 
 The policy is ``a = clip(W (o - mean) / std, -1, 1)``, ``o`` the trained signals picked by name
 from the env's observation, and the env action is ``a`` through
-:class:`controllers.agent_action.UnitActionMapping` (for the force action, ``F = 4000 a`` N).
+:class:`controllers.agents.action.UnitActionMapping` (for the force action, ``F = 4000 a`` N).
 It is stateless and deterministic; ``deterministic=False`` gives the same action.
 """
 

@@ -14,7 +14,7 @@ The policy picks those signals by name from the env's observation
 normalises them as ``VecNormalize`` does at evaluation time (``training=False``,
 ``norm_reward=False``): ``clip((obs - mean) / sqrt(var + epsilon), -clip_obs, clip_obs)``,
 asks the model for an action a in [-1, 1] and returns the env's action through
-:class:`controllers.agent_action.UnitActionMapping` (the training adapter's mapping): the current
+:class:`controllers.agents.action.UnitActionMapping` (the training adapter's mapping): the current
 ``I = (a + 1) / 2 * max_current`` [A] for the default action, or the box of another action option
 the agent was trained on (recorded in ``observation_names.json``; the env must act in the same box).
 

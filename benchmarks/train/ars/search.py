@@ -7,7 +7,7 @@ and steps along the return differences of whole episodes: no critic, so nothing 
 the action's slow effect on the body mode against per-step rewards the road dominates. Here
 every candidate of an iteration drives the same road realisations (one car per candidate and
 road in one vector env), so the road's own cost cancels out of each difference (without it,
-``common_roads=False``, the search still works, a little worse). The policy is :func:`controllers.linear_agent.linear_action`
+``common_roads=False``, the search still works, a little worse). The policy is :func:`controllers.agents.linear.linear_action`
 on observations normalised by fixed statistics (an episode of the zero policy on the first
 training roads).
 

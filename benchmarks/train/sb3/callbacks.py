@@ -1,6 +1,6 @@
 """The run state of a training session and the SB3 callbacks that read and update it.
 
-:class:`RunState` is what a session knows beyond its :class:`~benchmarks.train_config.TrainingConfig`:
+:class:`RunState` is what a session knows beyond its :class:`~benchmarks.train.sb3.config.TrainingConfig`:
 the session index, its start time, the wall time of earlier sessions, the best held-out
 evaluation and the evaluation history (both restored from a checkpoint on ``--resume``).
 The callbacks count in env steps (``num_timesteps``), so a resumed run keeps its cadence:

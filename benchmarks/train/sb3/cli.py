@@ -6,7 +6,7 @@
     mr-train-agent --preset td3_default [--update-reference]   # a shipped agent's run
     mr-train-agent --evaluate agents/td3_default      # held-out comparison only
 
-The run is a :class:`benchmarks.train_config.TrainingConfig` (saved as ``config.json``): the
+The run is a :class:`benchmarks.train.sb3.config.TrainingConfig` (saved as ``config.json``): the
 training env is the native vector env through ``SB3VecEnvAdapter`` (ISO 8608 classes B-D at
 10-30 m/s, one road per sub-env), built with the config's env options (``--env-kwargs`` JSON,
 merged with ``--observation``, ``--reward-weights``, ``--action`` and ``--duration``; any option

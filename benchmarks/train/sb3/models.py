@@ -1,8 +1,8 @@
-"""The training envs, the SB3 models of a :class:`~benchmarks.train_config.TrainingConfig`, and
+"""The training envs, the SB3 models of a :class:`~benchmarks.train.sb3.config.TrainingConfig`, and
 the throughput check against SB3 on Pendulum-v1.
 
 Training env: ``VecNormalize(VecMonitor([VecRewardScale]([VecWkComfort](SB3VecEnvAdapter))))``,
-one native vector env of ``num_envs`` cars on :func:`~benchmarks.sb3_vec_env.training_roads`,
+one native vector env of ``num_envs`` cars on :func:`~mr_suspension_env.suites.training_roads`,
 built with the config's ``env_kwargs``. The held-out evaluation env is the same on its own
 seeds (the seed plan), with frozen statistics and raw rewards.
 

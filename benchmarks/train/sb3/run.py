@@ -1,6 +1,6 @@
 """One training session of ``mr-train-agent``: build or resume the model, learn, write the agent
 and its report. :func:`run` is the whole session; the CLI (``benchmarks.train.sb3.cli``) only
-turns arguments into a :class:`~benchmarks.train_config.TrainingConfig` and :class:`RunOptions`.
+turns arguments into a :class:`~benchmarks.train.sb3.config.TrainingConfig` and :class:`RunOptions`.
 """
 
 from __future__ import annotations

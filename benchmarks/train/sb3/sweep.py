@@ -1,6 +1,6 @@
 """Training sweeps on Ray Tune: seeds and a few hyperparameters as trials, each an SB3 run.
 
-Each trial is one ``mr-train-agent`` run (``benchmarks.train_agent.main``) with its seed and
+Each trial is one ``mr-train-agent`` run (``benchmarks.train.sb3.cli.main``) with its seed and
 hyperparameters, in its own folder ``<out>/trials/<name>/`` (the name comes from the trial's
 configuration, so a restored sweep finds it again). The run is trained in ``--chunks`` sessions
 (``--resume`` up to k / chunks of ``--total-steps``); after each, the trial reports the last

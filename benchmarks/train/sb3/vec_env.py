@@ -20,7 +20,7 @@ simulation of ``num_envs`` cars with SB3's conventions:
 
 **Action rescaling.** The agent acts in ``Box(-1, 1, (d,), float32)``; the adapter maps an
 action linearly onto the vector env's per-car action box with
-:class:`controllers.agent_action.UnitActionMapping` (clipping it to [-1, 1] first): for the
+:class:`controllers.agents.action.UnitActionMapping` (clipping it to [-1, 1] first): for the
 default current action, I = (a + 1) / 2 * I_max [A] (I_max = 3 A: -1 -> 0 A, 0 -> 1.5 A,
 1 -> 3 A). ``SB3AgentPolicy`` replays a saved model through the same mapping;
 :func:`action_to_current` and :func:`current_to_action` are it for the current action.
