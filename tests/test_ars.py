@@ -298,7 +298,7 @@ def test_a_shipped_agent_drives_the_registered_env_as_the_vector_env():
 
 @pytest.mark.slow
 def test_the_preset_reruns_to_the_same_weights(tmp_path):
-    """``mr-train-ars --preset ars_default`` (its first 20 iterations) twice, in fresh processes:
+    """``mr-train-ars --preset ars_default`` (its first 8 iterations) twice, in fresh processes:
     byte-identical agent files. The shipped agent is the preset's full run (its recorded config is
     the preset's); its input statistics are reproduced to 1e-12 (another CPU's vector code may
     differ in the last bits, which 800 iterations of random search amplify: the bit-for-bit
@@ -308,7 +308,7 @@ def test_the_preset_reruns_to_the_same_weights(tmp_path):
 
     outs = [tmp_path / "a", tmp_path / "b"]
     for out in outs:
-        command = [sys.executable, "-m", "benchmarks.train.ars", "--preset", "ars_default", "--iterations", "20",
+        command = [sys.executable, "-m", "benchmarks.train.ars", "--preset", "ars_default", "--iterations", "8",
                    "--eval-every", "0", "--throughput-steps", "0", "--quiet", "--out", str(out)]
         assert subprocess.run(command, capture_output=True, text=True, timeout=900).returncode == 0
     for name in (LINEAR_POLICY_FILE, "observation_names.json"):

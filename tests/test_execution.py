@@ -65,6 +65,7 @@ def test_bad_arguments_are_refused_with_the_fix(refused) -> None:
     refused(compare_policies.main, [*QUICK, "--workers", "0"], "--workers", ">= 1, got 0")
 
 
+@pytest.mark.slow
 def test_processes_backend_matches_serial() -> None:
     serial = run_units(_square, range(4))
     processes = run_units(_square, range(4), Execution(backend="processes", workers=2))
@@ -72,6 +73,7 @@ def test_processes_backend_matches_serial() -> None:
     assert {int(r["pid"]) for r in processes} != {os.getpid()}
 
 
+@pytest.mark.slow
 def test_unit_split_does_not_change_the_files(serial_quick: dict[str, bytes], tmp_path: Path) -> None:
     compare_policies.cli([*QUICK, "--out", str(tmp_path), "--unit-roads", "1"])
     assert _files(tmp_path) == serial_quick

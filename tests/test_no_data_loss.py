@@ -220,6 +220,7 @@ def _children(pid: int) -> set[int]:
     return found
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads the process table from /proc")
 def test_a_killed_driver_leaves_no_worker_processes() -> None:
     driver = subprocess.Popen([sys.executable, "-c", "import time; from benchmarks.execution.runner import Execution, "

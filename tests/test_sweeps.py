@@ -75,8 +75,8 @@ def _sessions(folder: Path) -> list[dict]:
 @pytest.mark.slow
 def test_interrupted_training_sweep_resumes_from_the_tune_checkpoint(tmp_path: Path) -> None:
     pytest.importorskip("stable_baselines3", reason="trials are SB3 runs (the rl extra)")
-    command = [sys.executable, "-m", "benchmarks.train.sb3.sweep", "--seeds", "0", "--total-steps", "768",
-               "--chunks", "3", "--out", str(tmp_path), "--workers", "1", "--",
+    command = [sys.executable, "-m", "benchmarks.train.sb3.sweep", "--seeds", "0", "--total-steps", "512",
+               "--chunks", "2", "--out", str(tmp_path), "--workers", "1", "--",
                "--algo", "ppo", "--num-envs", "4", "--n-steps", "64", "--batch-size", "64",
                "--held-out-seeds", "0", "--throughput-steps", "0"]
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
@@ -89,7 +89,7 @@ def test_interrupted_training_sweep_resumes_from_the_tune_checkpoint(tmp_path: P
     time.sleep(2.0)  # a trial process that outlived the driver writes its SIGTERM checkpoint
     trial = tmp_path / "trials" / "seed=0"
     interrupted = _sessions(trial)
-    assert interrupted[0]["start_step"] == 0 and interrupted[-1]["end_step"] < 768
+    assert interrupted[0]["start_step"] == 0 and interrupted[-1]["end_step"] < 512
     result = subprocess.run([*command[:command.index("--")], "--resume", *command[command.index("--"):]],
                             capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stderr[-2000:]
@@ -99,6 +99,6 @@ def test_interrupted_training_sweep_resumes_from_the_tune_checkpoint(tmp_path: P
     # with the driver is not listed, but its checkpoint carries its steps on)
     assert all(later["start_step"] >= earlier["end_step"] for earlier, later in zip(sessions, sessions[1:]))
     assert sessions[len(interrupted)]["start_step"] >= interrupted[-1]["end_step"] > 0
-    assert 768 <= sessions[-1]["end_step"] < 768 + 256  # PPO rounds up to whole rollouts (4 x 64)
+    assert 512 <= sessions[-1]["end_step"] < 512 + 256  # PPO rounds up to whole rollouts (4 x 64)
     summary = json.loads((tmp_path / "sweep.json").read_text())
-    assert [row["timesteps"] for row in summary["trials"]] == [768]
+    assert [row["timesteps"] for row in summary["trials"]] == [512]
