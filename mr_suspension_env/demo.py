@@ -10,11 +10,13 @@ if not __package__:  # run by path: the package's relative imports need the pack
 
 import argparse
 from collections.abc import Sequence
+from typing import NoReturn
 
 import gymnasium as gym
 import numpy as np
 
 from . import ENV_ID
+from .validation import check_count
 
 
 def run(currents: Sequence[float] = (0.0, 1.5, 3.0), seed: int = 0) -> list[dict[str, float | str]]:
@@ -33,9 +35,23 @@ def run(currents: Sequence[float] = (0.0, 1.5, 3.0), seed: int = 0) -> list[dict
     return results
 
 
+class _Parser(argparse.ArgumentParser):
+    """Errors as one line and exit 2, as every command of the project."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _seed(text: str) -> int:
+    try:
+        return check_count("--seed", int(text))
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(f"a road seed is a whole number >= 0, got {text!r}") from error
+
+
 def main(argv: Sequence[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--seed", type=int, default=0, help="road seed (default 0)")
+    parser = _Parser(prog="mr-demo", description=__doc__)
+    parser.add_argument("--seed", type=_seed, default=0, help="road seed (default 0)")
     args = parser.parse_args(argv)
     print(f"{ENV_ID}: 10 s on an ISO 8608 class C road at 72 km/h, constant damper currents")
     print(f"{'current [A]':>12} {'a_w [m/s^2]':>12} {'RMS acc':>9} {'DLC':>7} {'RMS defl [mm]':>14}")

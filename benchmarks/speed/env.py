@@ -27,6 +27,8 @@ import numpy as np
 
 import mr_suspension_env  # noqa: F401  (registers the env)
 
+from benchmarks.cli import Parser, count
+
 FAST = {"sim_dt": 0.001, "control_dt": 0.001, "duration": 10.0}
 
 
@@ -103,11 +105,11 @@ def peak_memory(n: int, duration: float = 100.0, steps: int = 200) -> float:
 
 
 def main(argv: Sequence[str] | None = None) -> dict[str, float]:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--steps", type=int, default=20_000, help="steps of each single-env run")
-    parser.add_argument("--num-envs", type=int, default=1024)
-    parser.add_argument("--vector-steps", type=int, default=500, help="steps of each vector-env run")
-    parser.add_argument("--repeats", type=int, default=3)
+    parser = Parser(prog="python -m benchmarks.speed", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--steps", type=count(1), default=20_000, help="steps of each single-env run")
+    parser.add_argument("--num-envs", type=count(1), default=1024)
+    parser.add_argument("--vector-steps", type=count(1), default=500, help="steps of each vector-env run")
+    parser.add_argument("--repeats", type=count(1), default=3)
     args = parser.parse_args(argv)
 
     n = args.num_envs

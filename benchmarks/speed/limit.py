@@ -23,6 +23,7 @@ from collections.abc import Sequence  # noqa: E402
 from typing import Any  # noqa: E402
 
 from controllers import SkyhookController  # noqa: E402
+from benchmarks.cli import Parser, count, positive_float  # noqa: E402
 from controllers.rollout import policy_currents, replay  # noqa: E402
 from mr_suspension_env.optimal import OBJECTIVES, optimal_currents, road_samples_for  # noqa: E402
 from mr_suspension_env.roads import ISO8608  # noqa: E402
@@ -55,9 +56,10 @@ def run(duration: float, seed: int, objective: str, jit: bool) -> dict[str, Any]
 
 
 def main(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--duration", type=float, default=10.0, help="road length [s]")
-    parser.add_argument("--seed", type=int, default=0, help="road seed (the env's reset seed)")
+    parser = Parser(prog="python -m benchmarks.speed.limit", description=__doc__,
+                    formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--duration", type=positive_float, default=10.0, help="road length [s]")
+    parser.add_argument("--seed", type=count(0), default=0, help="road seed (the env's reset seed)")
     parser.add_argument("--objective", choices=[*OBJECTIVES, "all"], default="all")
     parser.add_argument("--jit", action="store_true", help="compile the model to C (needs a C compiler)")
     args = parser.parse_args(argv)

@@ -12,7 +12,6 @@ ISO C road, solver wall time per step. Prints a table; writes nothing.
 
 from __future__ import annotations
 
-import argparse
 import time
 from collections.abc import Sequence
 
@@ -21,6 +20,7 @@ from mr_suspension_env import MRQuarterCarEnv
 from mr_suspension_env.evaluation import evaluate_policy_on_suite
 from mr_suspension_env.suites import ROAD_SUITE
 
+from benchmarks.cli import Parser, count, positive_float
 from benchmarks.compare.catalogue import BENCHMARK_OBSERVATION, env_kwargs_for
 
 
@@ -49,10 +49,10 @@ def mpc_seconds_per_step(steps: int) -> float:
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.speed.preview", description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=5, help="seeds per road (default 5)")
-    parser.add_argument("--duration", type=float, default=10.0, help="episode length [s] (default 10)")
-    parser.add_argument("--mpc-steps", type=int, default=200, help="MPC control steps to time (0: skip)")
+    parser = Parser(prog="python -m benchmarks.speed.preview", description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=count(1), default=5, help="seeds per road (default 5)")
+    parser.add_argument("--duration", type=positive_float, default=10.0, help="episode length [s] (default 10)")
+    parser.add_argument("--mpc-steps", type=count(0), default=200, help="MPC control steps to time (0: skip)")
     args = parser.parse_args(argv)
     evaluate_policy_on_suite(registry.factory("skyhook"), name="warm-up", cases=ROAD_SUITE[:1], n_seeds=1,
                              env_kwargs={"duration": 0.1, **env_kwargs_for("preview-lqr", BENCHMARK_OBSERVATION)})

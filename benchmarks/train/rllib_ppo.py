@@ -25,6 +25,7 @@ import numpy as np
 
 import mr_suspension_env  # noqa: F401  (registers the env)
 
+from benchmarks.cli import Parser, count, positive_float
 from benchmarks.execution.ray_backend import connect
 
 __all__ = ["ENV", "build", "policy_currents", "main"]
@@ -76,13 +77,13 @@ def policy_currents(algo: Any, observations: np.ndarray) -> np.ndarray:
 
 
 def main(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.train.rllib_ppo", description=__doc__,
+    parser = Parser(prog="python -m benchmarks.train.rllib_ppo", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--iterations", type=int, default=5, help="PPO iterations (default 5)")
-    parser.add_argument("--num-envs", type=int, default=64, help="quarter cars per env runner (default 64)")
-    parser.add_argument("--env-runners", type=int, default=0, help="remote env runners (default 0: local)")
-    parser.add_argument("--duration", type=float, default=2.0, help="episode length [s] (default 2)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--iterations", type=count(1), default=5, help="PPO iterations (default 5)")
+    parser.add_argument("--num-envs", type=count(1), default=64, help="quarter cars per env runner (default 64)")
+    parser.add_argument("--env-runners", type=count(0), default=0, help="remote env runners (default 0: local)")
+    parser.add_argument("--duration", type=positive_float, default=2.0, help="episode length [s] (default 2)")
+    parser.add_argument("--seed", type=count(0), default=0)
     args = parser.parse_args(argv)
     if args.iterations < 1 or args.num_envs < 1 or args.env_runners < 0:
         parser.error("--iterations and --num-envs must be >= 1, --env-runners >= 0")

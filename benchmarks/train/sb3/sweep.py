@@ -24,6 +24,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from benchmarks.cli import Parser, check_distinct, count, guarded, UsageError
 from benchmarks.execution.ray_backend import connect, require_ray
 from benchmarks.train.sb3.cli import main as train
 from benchmarks.reporting import RUNS, markdown_table, write_atomic, write_json
@@ -143,28 +144,31 @@ def sweep(grid: Mapping[str, Sequence[Any]], seeds: Sequence[int], base: Sequenc
 
 def main(argv: Sequence[str] | None = None) -> None:
     """The ``mr-train-sweep`` command (see the module docstring)."""
-    cli(argv)
+    guarded("mr-train-sweep", lambda: cli(argv))
 
 
 def cli(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
     """Parse ``argv`` (``--`` then mr-train-agent options), run the sweep, write sweep.json/.md."""
-    parser = argparse.ArgumentParser(prog="mr-train-sweep", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="run seeds (default 0)")
+    parser = Parser(prog="mr-train-sweep", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seeds", type=count(0), nargs="+", default=[0], help="run seeds (default 0)")
     parser.add_argument("--grid", nargs="*", default=[], metavar="NAME=V1,V2",
                         help="hyperparameter values (mr-train-agent flags, e.g. learning_rate=3e-4,1e-3)")
-    parser.add_argument("--total-steps", type=int, default=200_000, help="env steps per trial (default 200,000)")
-    parser.add_argument("--chunks", type=int, default=4, help="sessions (reports, checkpoints) per trial (default 4)")
+    parser.add_argument("--total-steps", type=count(1), default=200_000, help="env steps per trial (default 200,000)")
+    parser.add_argument("--chunks", type=count(1), default=4, help="sessions (reports, checkpoints) per trial (default 4)")
     parser.add_argument("--asha", action="store_true", help="stop poor trials early (ASHA over the chunks)")
     parser.add_argument("--out", type=Path, default=RUNS / "sweep", help="output folder (default runs/sweep/)")
     parser.add_argument("--resume", action="store_true", help="restore an interrupted sweep from <out>/tune/")
     parser.add_argument("--ray-address", default=None, metavar="HOST:PORT", help="join this Ray cluster")
-    parser.add_argument("--workers", type=int, default=None, help="CPUs of a Ray started here (default: all)")
+    parser.add_argument("--workers", type=count(1), default=None, help="CPUs of a Ray started here (default: all)")
     raw = sys.argv[1:] if argv is None else list(argv)
     base = raw[raw.index("--") + 1:] if "--" in raw else []
     args = parser.parse_args(raw[:raw.index("--")] if "--" in raw else raw)
     if args.ray_address is not None and args.workers is not None:
         parser.error("--workers sets up a local Ray; drop it with --ray-address")
+    try:
+        check_distinct("--seeds", args.seeds)
+    except UsageError as error:
+        parser.error(str(error))
     try:
         grid = parse_grid(args.grid)
     except ValueError as error:
