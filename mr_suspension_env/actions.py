@@ -125,11 +125,10 @@ def actions_to_commands(task: SuspensionTask, action: object, signals: NDArray[n
         return check_commands(action, task.max_current, out)
     forces = np.empty(out.size)
     clipped = check_commands(action, task.max_force, forces, low=-task.max_force)  # type: ignore[arg-type]
-    rate = signals[_RATE]
-    at_zero, at_max = task.damper.force_limits(rate)
-    low, high = np.minimum(at_zero, at_max), np.maximum(at_zero, at_max)
-    out[:] = task.damper.current_for_force(forces, rate)
-    return clipped | (forces < low) | (forces > high)
+    outside = np.empty(out.size, dtype=np.bool_)
+    task.damper.realise_into(forces, np.ascontiguousarray(signals[_RATE], dtype=np.float64),
+                             task.force_tolerance, out, outside)  # type: ignore[arg-type]
+    return clipped | outside
 
 
 def action_to_command(task: SuspensionTask, action: object,

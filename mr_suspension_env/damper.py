@@ -132,13 +132,17 @@ def _evaluate(v: NDArray[np.float64], current: NDArray[np.float64], table: NDArr
 
 @njit(cache=True)
 def _invert(desired: NDArray[np.float64], v: NDArray[np.float64], table: NDArray[np.float64],
-            max_current: float, out: NDArray[np.float64]) -> None:
+            max_current: float, tolerance: float, out: NDArray[np.float64], outside: NDArray[np.bool_]) -> None:
     for i in range(v.size):
         a_val, b_val, _, _ = damper_parts(v[i], table)
+        at_max = a_val + max_current * b_val
+        outside[i] = desired[i] < min(a_val, at_max) or desired[i] > max(a_val, at_max)
         if b_val == 0.0:  # the current has no effect at this velocity
             out[i] = 0.0
         else:
-            out[i] = min(max((desired[i] - a_val) / b_val, 0.0), max_current)
+            nearest = min(max((desired[i] - a_val) / b_val, 0.0), max_current)
+            # the least current whose force is within the tolerance of the nearest feasible one
+            out[i] = max(nearest - tolerance / abs(b_val), 0.0) if tolerance > 0.0 else nearest
 
 
 def _as_float_array(name: str, value: ArrayLike) -> NDArray[np.float64]:
@@ -190,20 +194,39 @@ class Damper(abc.ABC):
         """dF/dI [N/A], eq. (11); independent of I because F is affine in I."""
         return _result(self._evaluate(v, 0.0)[2])
 
-    def current_for_force(self, desired_force: ArrayLike, v: ArrayLike) -> NDArray[np.float64] | float:
+    def current_for_force(self, desired_force: ArrayLike, v: ArrayLike,
+                          tolerance: float = 0.0) -> NDArray[np.float64] | float:
         """The current [A] whose force at v is closest to ``desired_force`` [N].
 
         Exact inverse of the affine map, I = (F - A(v)) / B(v), clipped to [0, max_current]:
         because F is affine in I the clipped value gives the nearest feasible force. Where
-        B(v) = 0 (the current has no effect, e.g. a linear damper) it returns 0 A.
+        B(v) = 0 (the current has no effect, e.g. a linear damper) it returns 0 A. With a
+        ``tolerance`` [N] > 0, the least current whose force lies within it of the nearest
+        feasible force (near v = 0, where |B| is small, many currents give nearly that force).
         """
+        return self.realise(desired_force, v, tolerance)[0]
+
+    def realise(self, desired_force: ArrayLike, v: ArrayLike, tolerance: float = 0.0
+                ) -> tuple[NDArray[np.float64] | float, NDArray[np.bool_] | bool]:
+        """(:meth:`current_for_force`, whether each desired force lies outside the feasible
+        range between the forces at 0 A and at max_current) in one pass."""
+        if not (isinstance(tolerance, (int, float)) and math.isfinite(tolerance) and tolerance >= 0.0):
+            raise ValueError(f"tolerance must be a finite force >= 0 [N], got {tolerance!r}")
         f_arr, v_arr = np.broadcast_arrays(_as_float_array("desired_force", desired_force),
                                            _as_float_array("v", v))
         shape = v_arr.shape
         out = np.empty(v_arr.size)
-        _invert(np.ascontiguousarray(f_arr).ravel(), np.ascontiguousarray(v_arr).ravel(),
-                self.table, self.max_current, out)
-        return _result(out.reshape(shape))
+        outside = np.empty(v_arr.size, dtype=np.bool_)
+        self.realise_into(np.ascontiguousarray(f_arr).ravel(), np.ascontiguousarray(v_arr).ravel(), float(tolerance),
+                          out, outside)
+        flags = outside.reshape(shape)
+        return _result(out.reshape(shape)), (bool(flags) if flags.ndim == 0 else flags)
+
+    def realise_into(self, desired_force: NDArray[np.float64], v: NDArray[np.float64], tolerance: float,
+                     out: NDArray[np.float64], outside: NDArray[np.bool_]) -> None:
+        """:meth:`realise` into ``out`` and ``outside`` without checks (1-D float64 arrays of one
+        size, finite; the env's per-step path)."""
+        _invert(desired_force, v, self.table, self.max_current, tolerance, out, outside)
 
     def force_limits(self, v: ArrayLike) -> tuple[NDArray[np.float64] | float, NDArray[np.float64] | float]:
         """(F at 0 A, F at max_current) [N] at deflection rate v: the feasible forces lie between."""

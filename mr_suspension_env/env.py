@@ -62,7 +62,9 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
     ``action="force"``: ``Box(-max_force, max_force, (1,), float32)``, the desired damper force
     [N] (``max_force`` 4000 N by default), realised as the current whose force at the deflection
     rate of the control instant is nearest (the damper's exact inverse); a force the damper cannot
-    give there (outside [F(v, 0 A), F(v, I_max)]) counts as clipped.
+    give there (outside [F(v, 0 A), F(v, I_max)]) counts as clipped. ``force_tolerance`` [N] > 0
+    picks the least current whose force is within it of the nearest one (near v = 0 many
+    currents give nearly the same force; the exact inverse may then command up to I_max).
 
     ## Observation Space
 
@@ -128,7 +130,8 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
     - ``preview_time`` [s] (0.5), ``preview_points`` (10): the preview, with a preview group
       observed (the points a whole number of sim_dt apart).
     - ``observation_noise``: sensor noise std per observed name or entry.
-    - ``action``: ``"current"`` (default) or ``"force"``; ``max_force`` [N] with the latter.
+    - ``action``: ``"current"`` (default) or ``"force"``; ``max_force`` [N] and
+      ``force_tolerance`` [N] (default 0) with the latter.
     - ``reward_weights``: a mapping of cost term to weight (missing terms take the defaults).
     - ``render_mode``: ``None`` or ``"rgb_array"`` (a drawing of the car on the road); there is no
       native window: ``gym.make(..., render_mode="human")`` shows the frames through Gymnasium's
@@ -159,6 +162,7 @@ class MRQuarterCarEnv(TaskDescription, gym.Env[NDArray[np.float32], NDArray[np.f
       complex action); ``reset(options=...)`` must be a mapping; a ``sim_dt`` at which the Wk
       filter is unstable (>= 0.04 s) or loses its gain (< about 1e-8 s) is refused (before: an
       a_w of inf or NaN); aliased roads warn; sizes that cannot fit are refused up front.
+      The force action's ``force_tolerance`` option (default 0: results unchanged).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 200}

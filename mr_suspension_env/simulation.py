@@ -125,6 +125,10 @@ class SuspensionTask:
         What the action is (``ACTIONS``).
     max_force : float
         Bound of the force action [N] (default 4000 N); only with ``action="force"``.
+    force_tolerance : float
+        With ``action="force"``: the damper realises the least current whose force lies within
+        this many newtons of the nearest feasible force (default 0: the exact inverse). Near zero
+        deflection rate many currents give nearly the same force; a tolerance picks the least.
     """
 
     params: QuarterCarParams = field(default_factory=QuarterCarParams)
@@ -140,6 +144,7 @@ class SuspensionTask:
     observation_noise: Mapping[str, float] | Sequence[float] | None = None
     action: str = "current"
     max_force: float | None = None
+    force_tolerance: float | None = None
 
     model: QuarterCarModel = field(init=False, repr=False, compare=False)
     observation_names: tuple[str, ...] = field(init=False, repr=False, compare=False)
@@ -297,9 +302,12 @@ class SuspensionTask:
         if self.action not in ACTIONS:
             raise ValueError(f"action must be one of {list(ACTIONS)}, got {self.action!r}")
         if self.action == "current":
-            if self.max_force is not None:
-                raise ValueError('max_force bounds the force action: pass action="force" with it')
+            for name in ("max_force", "force_tolerance"):
+                if getattr(self, name) is not None:
+                    raise ValueError(f'{name} belongs to the force action: pass action="force" with it')
             return
+        tolerance = 0.0 if self.force_tolerance is None else self.force_tolerance
+        object.__setattr__(self, "force_tolerance", check_nonnegative("force_tolerance", tolerance))
         max_force = DEFAULT_MAX_FORCE if self.max_force is None else self.max_force
         object.__setattr__(self, "max_force", check_positive("max_force", max_force))
 

@@ -12,6 +12,7 @@ from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
 from .actions import actions_to_commands
+from .dynamics import SIGNAL_INDEX
 from .env import action_space_for, observation_space_for
 from .memory import check_fits
 from .simulation import Simulation, TaskDescription, make_task, memory_estimate
@@ -65,20 +66,23 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
     (e.g. one sine frequency per sub-env); ``parallel=True`` spreads batches of >= 256 cars
     over a thread pool, one block of cars per core (faster on an idle machine, much slower when other processes compete
     for the cores; off by default); the single env's other keyword arguments. Infos are one
-    dict of arrays with ``_key`` masks (Gymnasium's vector convention). Each sub-env draws its
-    roads from its own generator, seeded ``seed + i`` by ``reset(seed)``.
+    dict of arrays with ``_key`` masks (Gymnasium's vector convention); ``step_infos=False``
+    builds them only on steps where a sub-env ends (other steps return ``{}``: for learners that
+    read episode ends only; building them costs about a third of a 64-car step). Each sub-env
+    draws its roads from its own generator, seeded ``seed + i`` by ``reset(seed)``.
 
     ## Version History
 
     - v0: initial release; second pass and hardening as the single env's (see there); every
-      real action dtype (float16 included) is taken as in the single env.
+      real action dtype (float16 included) is taken as in the single env; ``step_infos``.
     """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, num_envs: int, *, max_episode_steps: int | None = None,
                  autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
-                 render_mode: str | None = None, parallel: bool = False, **task: Any) -> None:
+                 render_mode: str | None = None, parallel: bool = False, step_infos: bool = True,
+                 **task: Any) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
         if render_mode is not None:
@@ -89,8 +93,10 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
             raise ValueError(f"autoreset_mode must be NEXT_STEP or SAME_STEP, got {autoreset_mode!r}") from error
         if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
             raise ValueError(f"autoreset_mode must be NEXT_STEP or SAME_STEP, got {mode!r}")
-        if not isinstance(parallel, bool):
-            raise TypeError(f"parallel must be a bool, got {parallel!r}")
+        for name, flag in (("parallel", parallel), ("step_infos", step_infos)):
+            if not isinstance(flag, bool):
+                raise TypeError(f"{name} must be a bool, got {flag!r}")
+        self.step_infos = step_infos
         self.task = make_task(**task)
         self.num_envs = int(num_envs)
         self.task.check_road_count(self.num_envs)
@@ -146,6 +152,17 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
         self._started = True
         return self._sim.observation(), self._signal_info()
 
+    def force_for_current(self, current: float) -> NDArray[np.float64]:
+        """The force action [N] per sub-env that realises ``current`` [A] in its present state:
+        F(v, I) at each car's deflection rate now (what a constant-current reference law asks
+        for when the env acts with forces)."""
+        if not self._started:
+            raise RuntimeError("call reset() before force_for_current()")
+        if not (isinstance(current, (int, float, np.floating, np.integer)) and 0.0 <= current <= self.task.max_current):
+            raise ValueError(f"current must be in [0, {self.task.max_current}] A, got {current!r}")
+        rate = self._sim.cars.signals[SIGNAL_INDEX["deflection_rate"]]
+        return np.asarray(self.task.damper.force(rate, float(current)), dtype=np.float64)
+
     def _signal_info(self) -> dict[str, Any]:
         """The INFO_SIGNALS and time of every sub-env (new arrays; masks all True)."""
         info: dict[str, Any] = {}
@@ -171,7 +188,7 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
         self._clipped += clipped
         observation, ended = sim.advance(active if restarting else None)
         batch = step_batch(sim, observation, ended)
-        info = vector_info(batch, active, clipped, self._clipped)
+        info = vector_info(batch, active, clipped, self._clipped) if ended or self.step_infos else {}
         done = batch.terminated | batch.truncated if ended else None
         if self.autoreset_mode is AutoresetMode.SAME_STEP:
             restart, restarting = done, bool(ended)
@@ -192,6 +209,7 @@ class MRQuarterCarVectorEnv(TaskDescription, VectorEnv):
             self._reset_cars(cars)
             observation = batch.observation
             observation[cars] = sim.observation()[cars]
-            for name, values in reset_info(sim).items():
-                info[name][cars] = values[cars]
+            if info:
+                for name, values in reset_info(sim).items():
+                    info[name][cars] = values[cars]
         return batch.observation, batch.rewards, batch.terminated, batch.truncated, info

@@ -100,4 +100,4 @@ def test_benchmarks_are_rooms_by_job() -> None:
     rooms = {path.name for path in (ROOT / "benchmarks").iterdir() if (path / "__init__.py").is_file()}
     assert rooms == {"compare", "execution", "limit", "paper", "speed", "train", "tuning"}
     loose = sorted(path.name for path in (ROOT / "benchmarks").glob("*.py"))
-    assert loose == ["__init__.py", "cli.py", "reporting.py"]  # the helpers every room shares
+    assert loose == ["__init__.py", "cli.py", "reporting.py", "scores.py"]  # the helpers every room shares

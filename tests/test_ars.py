@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from benchmarks.train.ars import cli as train_ars
+from benchmarks.train import seed_table as seed_tables  # noqa: E402
 from benchmarks.train.ars.search import ARSConfig, _episode, ars_step, direction_scores, train, training_env
 from mr_suspension_env.suites import HELD_OUT_SUITE, training_roads
 from controllers.agents.action import UnitActionMapping
@@ -214,7 +215,7 @@ def test_cli_seed_study_writes_each_run_and_the_table(tmp_path):
     assert code == 0
     numbers = json.loads((tmp_path / "seeds.json").read_text())
     assert set(numbers["runs"]) == {"0", "1"} and numbers["summary"]["cases"] == list(HELD_OUT_SUITE)
-    assert len(numbers["references"][train_ars.LIMIT_ROW]["a_w_all"]) == len(HELD_OUT_SUITE)
+    assert len(numbers["references"][seed_tables.LIMIT_ROW]["a_w_all"]) == len(HELD_OUT_SUITE)
     assert len(numbers["summary"]["share_of_skyhook_to_limit_gap_per_run"]) == 2
     assert "skyhook-to-limit gap" in (tmp_path / "seeds.md").read_text()
     for seed in (0, 1):
@@ -223,14 +224,17 @@ def test_cli_seed_study_writes_each_run_and_the_table(tmp_path):
         assert json.loads((folder / "training.json").read_text())["config"]["seed"] == seed
 
 
-@pytest.mark.parametrize("name", ["ars_default", "ars_preview"])
-def test_shipped_linear_agents_beat_tuned_skyhook_on_held_out_roads(name):
-    """The shipped agents (run seed 0's weights), rerun now on the benchmark's held-out ISO B-D
-    roads: the committed SEEDS.json figures exactly, below tuned skyhook on a_w on the same
-    realisations, DLC no worse than passive 0 A."""
+@pytest.mark.parametrize("name", ["ars_default", "ars_preview", "sb3_default", "sb3_preview"])
+def test_shipped_agents_beat_tuned_skyhook_on_held_out_roads(name):
+    """The shipped agents with a seed table (run seed 0's weights: the linear ARS agents and the
+    PPO agents), rerun now on the benchmark's held-out ISO B-D roads: the committed SEEDS.json
+    figures exactly, below tuned skyhook on a_w on the same realisations, DLC no worse than
+    passive 0 A."""
     from benchmarks.train.held_out import AGENT, evaluate_agent
 
     folder = AGENTS / name
+    if name.startswith("sb3"):
+        pytest.importorskip("stable_baselines3")
     committed = json.loads((folder / "SEEDS.json").read_text())
     results = evaluate_agent(folder, ("passive-0A", "skyhook"), n_seeds=committed["summary"]["n_seeds_per_case"],
                              cases=HELD_OUT_SUITE)
@@ -240,10 +244,10 @@ def test_shipped_linear_agents_beat_tuned_skyhook_on_held_out_roads(name):
     assert results[AGENT]["a_w_mean"] < results["skyhook"]["a_w_mean"]
     assert results[AGENT]["dlc_mean"] <= results["passive-0A"]["dlc_mean"]
     # the limit row: the benchmark's committed offline optimum of these very realisations
-    limit, why = train_ars.benchmark_limit(HELD_OUT_SUITE, committed["summary"]["n_seeds_per_case"],
+    limit, why = seed_tables.benchmark_limit(HELD_OUT_SUITE, committed["summary"]["n_seeds_per_case"],
                                            results["skyhook"]["a_w_all"])
     assert limit is not None, why
-    assert committed["references"][train_ars.LIMIT_ROW] == limit
+    assert committed["references"][seed_tables.LIMIT_ROW] == limit
     share = (results["skyhook"]["a_w_mean"] - results[AGENT]["a_w_mean"]) / (
         results["skyhook"]["a_w_mean"] - limit["a_w_mean"])
     assert share == pytest.approx(committed["summary"]["share_of_skyhook_to_limit_gap_per_run"][0], rel=1e-12)
@@ -255,13 +259,13 @@ def test_the_limit_row_is_refused_for_other_realisations(tmp_path):
     """benchmark_limit takes the committed limit only where the committed skyhook matches the
     seed table's exactly; otherwise it says why."""
     skyhook = json.loads((AGENTS / "ars_default" / "SEEDS.json").read_text())["references"]["skyhook"]["a_w_all"]
-    limit, why = train_ars.benchmark_limit(HELD_OUT_SUITE, 5, skyhook)
+    limit, why = seed_tables.benchmark_limit(HELD_OUT_SUITE, 5, skyhook)
     assert limit is not None and len(limit["a_w_all"]) == len(skyhook) and why == ""
     assert np.all(np.asarray(limit["a_w_all"]) < np.asarray(skyhook))  # the optimum beats skyhook on every road
     shifted = [a * (1 + 1e-9) for a in skyhook]
-    assert train_ars.benchmark_limit(HELD_OUT_SUITE, 5, shifted)[1].endswith("(its skyhook differs)")
-    assert "lacks some" in train_ars.benchmark_limit(HELD_OUT_SUITE, 6, skyhook)[1]
-    assert train_ars.benchmark_limit(HELD_OUT_SUITE, 5, skyhook, tmp_path / "none.json")[1].startswith("no ")
+    assert seed_tables.benchmark_limit(HELD_OUT_SUITE, 5, shifted)[1].endswith("(its skyhook differs)")
+    assert "lacks some" in seed_tables.benchmark_limit(HELD_OUT_SUITE, 6, skyhook)[1]
+    assert seed_tables.benchmark_limit(HELD_OUT_SUITE, 5, skyhook, tmp_path / "none.json")[1].startswith("no ")
 
 
 def test_linear_agents_join_the_benchmark_without_stable_baselines3(monkeypatch):

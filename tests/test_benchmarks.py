@@ -148,18 +148,23 @@ def test_output_folder_resolution() -> None:
 
 
 def test_train_agent_updates_the_reference_only_after_a_finished_run(tmp_path: Path) -> None:
-    out, reference = tmp_path / "run", tmp_path / "reference"
-    out.mkdir()
+    """--update-reference copies run seed 0's agent and the seed table of a finished study."""
+    study, reference = tmp_path / "run", tmp_path / "reference"
+    out = study / "seed-0"
+    out.mkdir(parents=True)
     names = (*train_agent.AGENT_FILES.values(), "TRAINING.md", "learning_curve.png")
     for name in names:
         (out / name).write_text(name)
+    for name in ("seeds.md", "seeds.json"):
+        (study / name).write_text(name)
     (out / "training.json").write_text(json.dumps({"status": "stopped at the time limit"}))
-    assert train_agent.update_reference(out, reference) == 1
+    assert train_agent.update_reference(study, reference) == 1
     assert not reference.exists()
     (out / "training.json").write_text(json.dumps({"status": "finished"}))
-    assert train_agent.update_reference(out, reference) == 0
-    assert sorted(p.name for p in reference.iterdir()) == sorted(names)
+    assert train_agent.update_reference(study, reference) == 0
+    assert sorted(p.name for p in reference.iterdir()) == sorted([*names, "SEEDS.md", "SEEDS.json"])
     assert all((reference / name).read_text() == name for name in names)
+    assert (reference / "SEEDS.md").read_text() == "seeds.md"
 
 
 def test_train_agent_presets_are_the_defaults_and_name_the_reference() -> None:
@@ -168,7 +173,7 @@ def test_train_agent_presets_are_the_defaults_and_name_the_reference() -> None:
     parser = train_agent.build_parser()
     for name, options in train_agent.PRESETS.items():
         config = train_agent.config_from_args(parser.parse_args(options))
-        assert config.algo == "td3" and config.env_kwargs["action"] == "force"
+        assert config.algo == ("ppo" if name.startswith("sb3") else "td3") and config.env_kwargs["action"] == "force"
         assert "wk_state" in config.env_kwargs["observation"]
         assert ("road_preview" in config.env_kwargs["observation"]) == name.endswith("preview")
     with pytest.raises(SystemExit):

@@ -355,3 +355,47 @@ def test_non_finite_inputs_raise(call) -> None:
 def test_non_sequence_coefficients_raise_naming_the_field(value: object) -> None:
     with pytest.raises((TypeError, ValueError), match=r"^a\b"):
         PolynomialMRDamper(a=value)
+
+
+def test_force_tolerance_picks_the_least_current_within_it_of_the_nearest_force():
+    """realise(): the nearest-force current with tolerance 0; with a tolerance, the least current
+    whose force is within it of the nearest feasible force; the outside flag is the comparison
+    with the forces at 0 A and I_max."""
+    damper = PolynomialMRDamper()
+    rng = np.random.default_rng(7)
+    v = np.concatenate([rng.uniform(-0.02, 0.01, 400), rng.uniform(-1.0, 1.0, 400)])
+    desired = rng.uniform(-1500.0, 1500.0, v.size)
+    exact, outside = damper.realise(desired, v)
+    low, high = (np.minimum(*damper.force_limits(v)), np.maximum(*damper.force_limits(v)))
+    assert np.array_equal(outside, (desired < low) | (desired > high))
+    assert np.array_equal(exact, damper.current_for_force(desired, v))
+    nearest_force = damper.force(v, exact)
+    for tolerance in (0.5, 10.0):
+        least = damper.current_for_force(desired, v, tolerance)
+        assert np.all(least <= exact) and np.all(least >= 0.0)
+        assert np.all(np.abs(damper.force(v, least) - nearest_force) <= tolerance * (1 + 1e-9))
+        # a little less current leaves the tolerance (unless already at 0 A)
+        inside = least > 1e-6
+        below = damper.force(v[inside], least[inside] - 1e-6)
+        assert np.all(np.abs(below - nearest_force[inside]) > tolerance)
+    # 0 N asked near v = 0 where B(v) is small: the exact inverse commands I_max, a 10 N tolerance 0 A
+    assert damper.current_for_force(0.0, -0.008) == damper.max_current
+    assert damper.current_for_force(0.0, -0.008, 10.0) == 0.0
+    with pytest.raises(ValueError, match="tolerance"):
+        damper.current_for_force(0.0, 0.1, -1.0)
+
+
+def test_force_tolerance_is_a_force_action_option():
+    from mr_suspension_env.env import MRQuarterCarEnv
+
+    with pytest.raises(ValueError, match="force_tolerance belongs to the force action"):
+        MRQuarterCarEnv(force_tolerance=1.0)
+    with pytest.raises(ValueError, match="force_tolerance"):
+        MRQuarterCarEnv(action="force", force_tolerance=-1.0)
+    exact, tolerant = MRQuarterCarEnv(action="force"), MRQuarterCarEnv(action="force", force_tolerance=50.0)
+    exact.reset(seed=3)
+    tolerant.reset(seed=3)
+    currents = []
+    for env in (exact, tolerant):
+        currents.append([env.step(np.array([0.0], np.float32))[4]["current"] for _ in range(200)])
+    assert currents[1][0] <= currents[0][0] and sum(currents[1]) < 0.5 * sum(currents[0])

@@ -60,7 +60,7 @@ def test_action_mapping():
     assert np.allclose(action_to_current([[-1.0], [0.0], [1.0], [-5.0], [5.0]], 3.0).ravel(), [0, 1.5, 3, 0, 3])
     currents = np.linspace(0.0, 3.0, 7)
     assert np.allclose(action_to_current(current_to_action(currents, 3.0), 3.0), currents, atol=1e-6)
-    env = SB3VecEnvAdapter(3, road="iso-C", **SHORT)
+    env = SB3VecEnvAdapter(3, road="iso-C", infos="full", **SHORT)
     env.reset()
     _, _, _, infos = env.step(np.array([[-1.0], [0.0], [1.0]], np.float32))
     assert [info["current"] for info in infos] == pytest.approx([0.0, 1.5, 3.0])
@@ -75,11 +75,12 @@ def test_training_roads_cover_classes_and_speeds():
     assert training_roads(1)[0].speed == 10.0
 
 
-def test_terminal_observation_dones_and_truncation_match_the_single_env():
+@pytest.mark.parametrize("infos", ["episode", "full"])
+def test_terminal_observation_dones_and_truncation_match_the_single_env(infos: str):
     n, seed = 3, 123
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, size=(45, n, 1)).astype(np.float32)
-    env = SB3VecEnvAdapter(n, road="iso-D-72", **SHORT)
+    env = SB3VecEnvAdapter(n, road="iso-D-72", infos=infos, **SHORT)
     env.seed(seed)
     first = env.reset()
     steps = [env.step(a) for a in actions]
@@ -91,7 +92,10 @@ def test_terminal_observation_dones_and_truncation_match_the_single_env():
             obs, reward, terminated, truncated, info = single.step(action_to_current(actions[k, i], 3.0))
             assert vrew[i] == pytest.approx(reward, rel=1e-6)
             assert bool(vdone[i]) == (terminated or truncated)
-            assert vinfo[i]["body_acc"] == info["body_acc"]
+            if infos == "full" or terminated or truncated:
+                assert vinfo[i]["body_acc"] == info["body_acc"]
+            else:
+                assert vinfo[i] == {}
             if terminated or truncated:
                 assert np.array_equal(vinfo[i]["terminal_observation"], obs)
                 assert vinfo[i]["TimeLimit.truncated"] is (truncated and not terminated) is True
@@ -109,7 +113,7 @@ def test_terminal_observation_dones_and_truncation_match_the_single_env():
 
 
 def test_infos_are_python_scalars_per_env():
-    env = SB3VecEnvAdapter(2, **SHORT)
+    env = SB3VecEnvAdapter(2, infos="full", **SHORT)
     env.reset()
     _, rewards, dones, infos = env.step(np.zeros((2, 1), np.float32))
     assert isinstance(infos, list) and len(infos) == 2 and rewards.dtype == np.float32
@@ -173,7 +177,7 @@ def test_adapter_accepts_a_same_step_vector_env_only():
 
 
 def test_reward_scale_road():
-    env = VecRewardScale(SB3VecEnvAdapter(2, road=["iso-C-72", "iso-D-36"], **SHORT), "road")
+    env = VecRewardScale(SB3VecEnvAdapter(2, road=["iso-C-72", "iso-D-36"], infos="full", **SHORT), "road")
     assert env.scale.tolist() == pytest.approx([1.0, 0.5])
     env.seed(1)
     env.reset()
@@ -187,7 +191,9 @@ def test_wk_comfort_replaces_the_env_comfort_term_and_restarts_each_episode():
 
     from benchmarks.train.sb3.wrappers import wk_control_rate_sos
 
-    env = VecWkComfort(SB3VecEnvAdapter(2, road="iso-C-72", reward_weights={"comfort": 2.0}, **SHORT))
+    with pytest.raises(ValueError, match="infos='full'"):
+        VecWkComfort(SB3VecEnvAdapter(2, **SHORT))
+    env = VecWkComfort(SB3VecEnvAdapter(2, road="iso-C-72", reward_weights={"comfort": 2.0}, infos="full", **SHORT))
     env.seed(11)
     env.reset()
     actions = np.random.default_rng(1).uniform(-1, 1, (30, 2, 1)).astype(np.float32)
@@ -224,7 +230,7 @@ def test_sb3_wrappers_and_checks_work_on_the_adapter():
 
 # --------------------------------------------------------------------------------- training
 
-TINY = ["--total-steps", "200", "--num-envs", "2", "--eval-envs", "2", "--eval-freq", "100",
+TINY = ["--algo", "sac", "--total-steps", "200", "--num-envs", "2", "--eval-envs", "2", "--eval-freq", "100",
         "--checkpoint-freq", "100", "--learning-starts", "50", "--net", "8", "--batch-size", "16",
         "--buffer-size", "500", "--duration", "0.2", "--no-progress-bar", "--verbose", "0",
         "--held-out-seeds", "0", "--seed", "3", "--max-minutes", "0", "--throughput-steps", "0"]
@@ -361,7 +367,7 @@ def test_sb3_evaluate_policy_accepts_the_agent_policy(tiny_agent: Path):
 
 # ------------------------------------------------------------------------------ shipped agent
 
-@pytest.mark.parametrize("folder", ["td3_default", "td3_preview", "sac_warm_skyhook"])
+@pytest.mark.parametrize("folder", ["sb3_default", "sb3_preview", "td3_default", "td3_preview", "sac_warm_skyhook"])
 def test_shipped_agents_beat_passive_0A_on_a_held_out_road(folder):
     """Each shipped agent, in the env of its training options, against passive 0 A on the same
     held-out realisations (benchmark seeds)."""
@@ -400,12 +406,13 @@ def test_config_round_trips_and_rejects_unknown_keys():
 
     args = train_agent.build_parser().parse_args([*TINY, "--algo", "td3", "--gamma", "0.995"])
     config = train_agent.config_from_args(args)
-    assert config.hyperparameters["gamma"] == 0.995 and config.hyperparameters["net_arch"] == (8,)
+    assert config.hyperparameters["gamma"] == 0.995 and config.hyperparameters["actor_net"] == (8,) \
+        and config.hyperparameters["critic_net"] == (8,)
     assert TrainingConfig.from_json(json.loads(config.dumps())) == config
     with pytest.raises(ConfigError, match="unknown training config key"):
         TrainingConfig.from_json({**config.to_json(), "learning_rat": 1.0})
     with pytest.raises(ConfigError, match=r"\['n_epochs'\] do not apply to sac"):
-        TrainingConfig(hyperparameters={"n_epochs": 3})
+        TrainingConfig(algo="sac", hyperparameters={"n_epochs": 3})
     with pytest.raises(ConfigError, match="set by the trainer"):
         TrainingConfig(env_kwargs={"road": "iso-C"})
 
@@ -447,7 +454,7 @@ def test_rerunning_with_the_same_seed_reproduces_the_weights(tmp_path: Path, alg
         for option in ("--learning-starts", "--buffer-size"):
             k = args.index(option)
             del args[k:k + 2]
-        args += ["--n-steps", "32"]
+        args += ["--rollout-steps", "32"]
     runs = {}
     for name, seed in (("a", "3"), ("b", "3"), ("c", "4")):
         assert train_agent.main([*args, "--seed", seed, "--out", str(tmp_path / name)]) == 0
@@ -460,7 +467,7 @@ def test_rerunning_with_the_same_seed_reproduces_the_weights(tmp_path: Path, alg
 @pytest.mark.slow
 def test_smoke_run_saves_reloads_and_evaluates_an_agent(tmp_path: Path):
     """A few thousand steps of SAC from scratch; the agent folder is reloaded and scored on the suite."""
-    args = ["--total-steps", "2000", "--num-envs", "4", "--eval-envs", "2", "--eval-freq", "1000",
+    args = ["--algo", "sac", "--total-steps", "2000", "--num-envs", "4", "--eval-envs", "2", "--eval-freq", "1000",
             "--checkpoint-freq", "1000", "--learning-starts", "400", "--net", "16,16", "--batch-size", "64",
             "--buffer-size", "5000", "--duration", "1.0", "--no-progress-bar", "--verbose", "0",
             "--held-out-seeds", "1", "--seed", "5", "--max-minutes", "0", "--throughput-steps", "0"]
@@ -486,3 +493,49 @@ def test_throughput_is_measured_beside_pendulum(tmp_path: Path):
     config = train_agent.config_from_args(train_agent.build_parser().parse_args(TINY))
     throughput = sb3_throughput(config, 64)
     assert throughput["steps"] == 64 and throughput["mr_quarter_car"] > 0 and throughput["pendulum_v1"] > 0
+
+
+@pytest.mark.parametrize("action", ["current", "force"])
+def test_twin_reward_is_the_same_road_at_a_constant_current_whatever_the_action(action: str):
+    """The common-road twin: reward = car's - twin's; the twin drives its car's road realisation
+    (the same road heights) and its reward does not depend on the agent's actions."""
+    steps = 50  # two and a half 0.1 s episodes: the pairing survives the autoresets
+    runs = []
+    for k in range(2):
+        env = SB3VecEnvAdapter(3, road=["iso-C-72", "iso-D-36", "iso-B-108"], twin_current=0.0, infos="full",
+                               action=action, **SHORT)
+        env.seed(5)
+        env.reset()
+        actions = np.random.default_rng(k).uniform(-1, 1, (steps, 3, 1)).astype(np.float32)
+        runs.append([env.step(a) for a in actions])
+        assert env.venv.num_envs == 6
+    twin = [np.array([[info["reward_twin"] for info in s[3]] for s in run]) for run in runs]
+    assert np.array_equal(twin[0], twin[1])
+    own = np.array([[sum(info[f"reward_{t}"] for t in COST_NAMES) for info in s[3]] for s in runs[0]])
+    rewards = np.array([s[1] for s in runs[0]])
+    assert np.allclose(rewards, own - twin[0], rtol=1e-5, atol=1e-6)
+    assert not np.allclose(own, twin[0])
+    # the twin is the passive car on the same realisation: the same as a car at 0 A on that seed
+    passive = SB3VecEnvAdapter(3, road=["iso-C-72", "iso-D-36", "iso-B-108"], infos="full", action=action, **SHORT)
+    passive.seed(5)
+    passive.reset()
+    low = np.full((3, 1), -1.0, np.float32)
+    reference = []
+    for _ in range(steps):
+        if action == "force":
+            low = (passive.venv.force_for_current(0.0)[:, None] / passive.venv.task.max_force).astype(np.float32)
+        reference.append([sum(i[f"reward_{t}"] for t in COST_NAMES) for i in passive.step(low)[3]])
+    assert np.allclose(np.array(reference), twin[0], rtol=1e-4, atol=1e-7)
+    with pytest.raises(ValueError, match="twin_current"):
+        SB3VecEnvAdapter(2, twin_current=5.0, **SHORT)
+
+
+@pytest.mark.slow
+def test_a_seed_study_trains_one_run_per_seed_and_writes_the_seed_table(tmp_path: Path):
+    args = [a for a in TINY if a not in ("--seed", "3")]
+    assert train_agent.main([*args, "--seeds", "0,1", "--held-out-seeds", "1", "--out", str(tmp_path)]) == 0
+    assert {p.name for p in tmp_path.iterdir()} >= {"seed-0", "seed-1", "seeds.md", "seeds.json"}
+    numbers = json.loads((tmp_path / "seeds.json").read_text())
+    assert set(numbers["runs"]) == {"0", "1"} and numbers["summary"]["n_seeds_per_case"] == 1
+    assert json.loads((tmp_path / "seed-1" / "config.json").read_text())["seed"] == 1
+    assert "run seed 1" in (tmp_path / "seeds.md").read_text()

@@ -250,3 +250,27 @@ def test_tabulated_roads_take_a_column_per_distinct_road_not_per_car() -> None:
     for car in (5, 7):  # cars sharing the column meet the sine exactly
         np.testing.assert_allclose(np.array(obs_height)[:, car], sine.height(t), rtol=0, atol=1e-15)
     np.testing.assert_allclose(np.array(obs_height)[:, 8], bump.height(t), rtol=0, atol=1e-15)
+
+
+def test_step_infos_false_builds_infos_only_on_ending_steps():
+    """step_infos=False: the same observations, rewards, flags and final infos; {} on other steps."""
+    results = {}
+    for mode in (AutoresetMode.SAME_STEP, AutoresetMode.NEXT_STEP):
+        for step_infos in (True, False):
+            env = MRQuarterCarVectorEnv(3, duration=0.05, autoreset_mode=mode, step_infos=step_infos)
+            env.reset(seed=4)
+            actions = np.random.default_rng(2).uniform(0, 3, (25, 3, 1)).astype(np.float32)
+            results[mode, step_infos] = [env.step(a) for a in actions]
+        for full, lean in zip(results[mode, True], results[mode, False]):
+            for a, b in zip(full[:4], lean[:4]):
+                assert np.array_equal(a, b)
+            ended = bool((full[2] | full[3]).any())
+            if ended:
+                assert set(lean[4]) == set(full[4])
+                for key in ("final_obs", "episode_metrics") if mode is AutoresetMode.SAME_STEP else ("body_acc",):
+                    if key in full[4]:
+                        assert str(lean[4][key]) == str(full[4][key])
+            else:
+                assert lean[4] == {} and "body_acc" in full[4]
+    with pytest.raises(TypeError, match="step_infos"):
+        MRQuarterCarVectorEnv(2, step_infos=1)

@@ -26,8 +26,9 @@ from mr_suspension_env.evaluation import EvaluationResult, summarise
 
 from benchmarks.limit.units import LIMIT_ROWS
 from benchmarks.reporting import interval_text, markdown_table, write_atomic
+from benchmarks.scores import iqm_interval
 
-__all__ = ["GAP_METRICS", "gap_shares", "shares", "over_roads", "gap_table", "gap_rows", "gap_plot"]
+__all__ = ["GAP_METRICS", "gap_shares", "shares", "over_roads", "gap_table", "gap_rows", "gap_plot", "score_cell"]
 
 #: metric -> (its limit row, its label).
 GAP_METRICS: Mapping[str, tuple[str, str]] = {
@@ -101,15 +102,29 @@ def gap_table(results: Mapping[str, EvaluationResult], reference: str,
              "z_s'' (limit-rms), solved per road realisation and replayed through the env: they know "
              "the whole road in advance, so they bound every policy but are not the same contest as "
              "a feedback law. The column \"sees road ahead\" says which policies use road preview.\n\n"]
-    header = ["policy", "sees road ahead", *(f"share on {label}" for _, label in GAP_METRICS.values())]
+    header = ["policy", "sees road ahead", *(f"share on {label}" for _, label in GAP_METRICS.values()),
+              "a_w score, IQM [95 % CI]"]
     rows = []
     for name in results:
         if name == reference:
             continue
         rows.append([name, road_knowledge(name), *(_cell(*over_roads(shares(results, reference, name, metric)))
-                                   for metric in GAP_METRICS)])
+                                                   for metric in GAP_METRICS),
+                     score_cell(shares(results, reference, name, "body_acc_wk_rms"))])
     lines.append(markdown_table(header, rows))
+    lines.append("\n\nThe a_w score is the share as a score per road realisation (0 = passive, 100 = the "
+                 "limit), aggregated over roads and seeds by the interquartile mean, with a 95 % "
+                 "stratified-bootstrap interval (seeds resampled within each road; `benchmarks.scores`).\n")
     return "".join(lines)
+
+
+def score_cell(per_realisation: NDArray[np.float64]) -> str:
+    """The IQM score [95 % CI] of per-realisation shares (n_cases, n_seeds), over the roads
+    where every seed has a gap to share."""
+    finite = np.isfinite(per_realisation).all(axis=1)
+    if not finite.any():
+        return "n/a"
+    return iqm_interval(100.0 * per_realisation[finite].T).text()
 
 
 def gap_plot(results: Mapping[str, EvaluationResult], reference: str, out: Path) -> bool:

@@ -25,7 +25,7 @@ from mr_suspension_env.suites import ROAD_SUITE, RoadCase
 from mr_suspension_env.roads import Sine
 
 from benchmarks.compare.catalogue import BENCHMARK_OBSERVATION
-from benchmarks.compare.gap import GAP_METRICS, over_roads, shares
+from benchmarks.compare.gap import GAP_METRICS, over_roads, score_cell, shares
 from benchmarks.execution.runner import Execution
 from benchmarks.limit.rows import benchmark_limit
 from benchmarks.reporting import markdown_table
@@ -113,8 +113,9 @@ def limit_gap_section(r: dict[str, Any] | None) -> str:
     iso = r["iso"]
     lines.append(f"\nISO 8608 roads ({', '.join(ISO_ROADS)}; {ISO_SEEDS} evaluation seeds each, {ISO_DURATION:g} s, "
                  "5 ms control; mean over the roads ± 95 % CI over seeds; each metric against its own optimum):\n\n")
-    header = ["policy", *(f"share on {label}" for _, label in GAP_METRICS.values())]
-    rows = [[label, *(_share(*over_roads(shares(iso, REFERENCE, name, metric))) for metric in GAP_METRICS)]
+    header = ["policy", *(f"share on {label}" for _, label in GAP_METRICS.values()), "a_w score, IQM [95 % CI]"]
+    rows = [[label, *(_share(*over_roads(shares(iso, REFERENCE, name, metric))) for metric in GAP_METRICS),
+             score_cell(shares(iso, REFERENCE, name, "body_acc_wk_rms"))]
             for name, label in PAPER_POLICIES.items()]
     lines.append(markdown_table(header, rows))
     return "".join(lines)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -83,10 +84,18 @@ class UnitActionMapping:
     def to_env(self, action: Any) -> NDArray[np.float32]:
         """Unit actions (..., d), clipped to [-1, 1], as env actions in [low, high] (float32, never
         rounded above ``high`` or below ``low``)."""
-        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        low, half, low32, high32 = self._arrays
+        a = np.minimum(np.maximum(np.asarray(action, dtype=np.float64), -1.0), 1.0)
+        # clipping to the float32 bounds before the cast: rounding is monotonic, so the result
+        # stays within them (and they within [low, high]); minimum/maximum: np.clip's overhead
+        env = np.minimum(np.maximum(low + (a + 1.0) * half, low32), high32)
+        return env.astype(np.float32)
+
+    @cached_property
+    def _arrays(self) -> tuple[NDArray[np.float64], ...]:
+        """(low, (high - low) / 2, the float32 bounds as float64), computed once."""
         low, high = np.asarray(self.low), np.asarray(self.high)
-        env = np.clip(low + (a + 1.0) * (0.5 * (high - low)), low, high).astype(np.float32)
-        return np.clip(env, self._low32, self._high32)
+        return low, 0.5 * (high - low), self._low32.astype(np.float64), self._high32.astype(np.float64)
 
     def to_unit(self, env_action: Any) -> NDArray[np.float32]:
         """The inverse of :meth:`to_env`: env actions as unit actions, clipped to [-1, 1]."""

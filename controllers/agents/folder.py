@@ -36,18 +36,20 @@ AGENT_FILES = {"model": "model.zip", "vecnormalize": "vecnormalize.pkl", "observ
 LINEAR_POLICY_FILE = "linear_policy.json"
 #: The shipped agents (a folder beside the packages in the source tree), in benchmark order.
 SHIPPED_AGENTS_FOLDER = Path(__file__).resolve().parents[2] / "agents"
-SHIPPED_AGENTS: tuple[str, ...] = ("ars_default", "ars_preview", "td3_default", "td3_preview", "sac_warm_skyhook")
+SHIPPED_AGENTS: tuple[str, ...] = ("ars_default", "ars_preview", "sb3_default", "sb3_preview", "td3_default",
+                                   "td3_preview", "sac_warm_skyhook")
 #: Training env options that do not describe the car the agent drives (an evaluation sets its own episode).
 _EPISODE_OPTIONS = ("reward_weights", "duration", "max_episode_steps")
 _PREVIEW_PREFIXES = ("road_preview", "road_velocity_preview")
 #: Algorithm name -> (module, class) of the Stable-Baselines3 algorithms an agent folder may hold.
 ALGORITHM_CLASSES: dict[str, tuple[str, str]] = {
-    "sac": ("stable_baselines3", "SAC"), "td3": ("stable_baselines3", "TD3"), "ppo": ("stable_baselines3", "PPO")}
+    "sac": ("stable_baselines3", "SAC"), "td3": ("stable_baselines3", "TD3"), "ppo": ("stable_baselines3", "PPO"),
+    "ars": ("sb3_contrib", "ARS")}
 #: Algorithm name -> entries of a saved model's ``data`` that only that algorithm writes (how a
 #: model zip is recognised without unpickling it).
 ALGORITHM_SIGNATURES: dict[str, frozenset[str]] = {
     "td3": frozenset({"policy_delay", "target_policy_noise"}), "sac": frozenset({"ent_coef", "target_entropy"}),
-    "ppo": frozenset({"clip_range", "n_epochs", "gae_lambda"})}
+    "ppo": frozenset({"clip_range", "n_epochs", "gae_lambda"}), "ars": frozenset({"n_delta", "delta_std"})}
 
 
 class AgentFileError(ValueError):

@@ -50,7 +50,7 @@ from controllers.base import check_observations, observation_names_of
 __all__ = ["SB3AgentPolicy", "DEFAULT_AGENT_DIR", "zip_algorithm"]
 
 #: The shipped agent loaded when no path is given.
-DEFAULT_AGENT_DIR = SHIPPED_AGENTS_FOLDER / "td3_default"
+DEFAULT_AGENT_DIR = SHIPPED_AGENTS_FOLDER / "sb3_default"
 
 
 def zip_algorithm(model_path: Path) -> str:
@@ -79,7 +79,7 @@ class SB3AgentPolicy:
         The env it will act in (read once: ``observation_names`` and its action space).
     path : str or Path
         The agent folder, or its ``model.zip`` (the two other files beside it). Default: the
-        shipped agent ``agents/td3_default``. Load only files you trust (they are unpickled).
+        shipped agent ``agents/sb3_default``. Load only files you trust (they are unpickled).
     device : str
         Torch device for the model (default ``"cpu"``).
 

@@ -21,10 +21,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 
-__all__ = ["RunState", "HeldOutEvalCallback", "CheckpointEveryCallback", "WallClockCallback",
+from benchmarks.train.sb3.models import freeze_log_std
+
+__all__ = ["RunState", "FreezeLogStd", "HeldOutEvalCallback", "CheckpointEveryCallback", "WallClockCallback",
            "save_checkpoint", "list_checkpoints", "atomic_save"]
 
 
@@ -152,6 +155,11 @@ class HeldOutEvalCallback(EvalCallback):
         self._episode_a_w = []
         keep_going = super()._on_step()
         self.evaluations_a_w.append(self._episode_a_w[: self.n_eval_episodes])
+        if self._episode_a_w:
+            mean_a_w = float(np.mean(self.evaluations_a_w[-1]))
+            self.logger.record("eval/mean_a_w", mean_a_w)
+            if self.verbose:
+                print(f"Eval num_timesteps={self.num_timesteps}, mean a_w={mean_a_w:.4f} m/s^2")
         if self.best_mean_reward > best and self.best_model_save_path is not None:
             vecnormalize = self.model.get_vec_normalize_env()
             if vecnormalize is not None:
@@ -193,3 +201,15 @@ class WallClockCallback(BaseCallback):
             return True
         self.state.time_limited = True
         return False
+
+
+class FreezeLogStd(BaseCallback):
+    """Hold the policy's exploration std fixed at ``exp(log_std_init)`` (no gradient reaches
+    ``log_std``): the trainer's ``freeze_log_std`` as a callback, for rl_zoo3's ``callback`` entry
+    (``benchmarks.train.sb3.callbacks.FreezeLogStd``)."""
+
+    def _on_training_start(self) -> None:
+        freeze_log_std(self.model)
+
+    def _on_step(self) -> bool:
+        return True

@@ -27,8 +27,8 @@ from benchmarks.train.sb3.callbacks import (CheckpointEveryCallback, HeldOutEval
                                         atomic_save, list_checkpoints, save_checkpoint)
 from benchmarks.train.held_out import held_out_comparison, plot_learning_curve, reference_a_w
 from benchmarks.train.sb3.config import TrainingConfig
-from benchmarks.train.sb3.models import (ALGORITHM_CLASSES, make_deterministic, make_eval_env, make_train_env, new_model,
-                                         sb3_throughput)
+from benchmarks.train.sb3.models import (ALGORITHM_CLASSES, freeze_exploration, make_deterministic, make_eval_env,
+                                         make_train_env, new_model, sb3_throughput)
 from benchmarks.train.sb3.warm_start import warm_start
 from controllers.agents.action import UnitActionMapping
 from controllers.agents.sb3 import AGENT_FILES
@@ -56,14 +56,14 @@ class RunOptions:
 
 
 def write_agent(model_path: Path, vecnormalize_path: Path, out: Path, config: TrainingConfig,
-                observation_names: Sequence[str], action: UnitActionMapping) -> None:
+                observation_names: Sequence[str], action: UnitActionMapping, algo: str | None = None) -> None:
     """Copy a model and its statistics into ``out`` with the ``observation_names.json`` that
     ``SB3AgentPolicy`` reads (signals, algorithm, action box, env options, warm start)."""
     for source, name in ((model_path, AGENT_FILES["model"]), (vecnormalize_path, AGENT_FILES["vecnormalize"])):
         target = out / name
         if source.resolve() != target.resolve():
             atomic_save(lambda p, s=source: shutil.copyfile(s, p), target)
-    meta = {"observation_names": list(observation_names), "algo": config.algo, "action": action.to_json(),
+    meta = {"observation_names": list(observation_names), "algo": algo or config.algo, "action": action.to_json(),
             "env_kwargs": config.to_json()["env_kwargs"], "reward_scale": config.reward_scale,
             "wk_shaping": config.wk_shaping, "seed": config.seed,
             "training": "from scratch" if config.warm_start is None else
@@ -106,7 +106,8 @@ def _report(out: Path, record: dict[str, Any]) -> None:
                   "| env | env steps/s |", "|---|---|",
                   f"| quarter car (this run's training env) | {throughput['mr_quarter_car']:.0f} |",
                   f"| Pendulum-v1 (SB3 DummyVecEnv) | {throughput['pendulum_v1']:.0f} |"]
-    lines += ["", f"Seed: {config['seed']}. Shipped model: {record['shipped']}.", "",
+    lines += ["", f"Seed: {config['seed']}. Shipped model: {record['shipped']}. Update-to-data ratio: "
+              f"{record['update_to_data']:.4g} gradient steps per env transition.", "",
               "## Configuration", "", "```json", json.dumps(config, indent=2), "```", "",
               "## Versions", "", "```json", json.dumps(record["versions"], indent=2), "```", ""]
     evaluations = record.get("evaluations")
@@ -142,6 +143,7 @@ def _load(config: TrainingConfig, stem: Path, session: int, options: RunOptions)
             tensorboard_log=None if options.tensorboard is None else str(options.tensorboard))
     if config.off_policy:
         model.load_replay_buffer(f"{stem}_replay_buffer.pkl")  # type: ignore[attr-defined]
+    freeze_exploration(model, config)
     model._last_obs = None  # type: ignore[assignment]  # the episodes in progress are lost: start new ones
     model.set_random_seed(config.training_seed(session))
     return model, env
@@ -252,6 +254,7 @@ def run(config: TrainingConfig | None, out: Path, options: RunOptions, *, resume
         "steps_per_s": (int(model.num_timesteps) - start_step) / session_time if session_time > 0 else 0.0,
         "road_seeds": {"training": [config.training_seed(k) for k in range(state.session + 1)],
                        "evaluation": config.evaluation_seed()},
+        "update_to_data": config.update_to_data,
         "versions": _versions(), "shipped": shipped, "best": state.best, "warm_start": warm_record,
         "evaluations": state.evaluations, "throughput": throughput,
         "held_out_table": held_out_table, "held_out": held_out,

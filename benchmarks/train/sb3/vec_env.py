@@ -10,12 +10,14 @@ simulation of ``num_envs`` cars with SB3's conventions:
 * ``reset()`` returns the observations only (the reset infos are in ``reset_infos``);
 * ``seed(seed)`` takes effect at the next ``reset()``: sub-env i then gets seed + i
   (SB3 semantics); see :meth:`SB3VecEnvAdapter.reset` for resets without a new seed;
-* ``infos`` is a list of one dict per sub-env, made from the vector env's dict of arrays: the
-  per-env scalars (``body_acc``, ``deflection``, ``tire_force``, ``current``, ``road_height``,
-  ``time``, the ``reward_<term>`` values, ``action_clipped``, ``clipped_actions``,
-  ``non_finite_state``) and, on the final step of an episode, ``episode_metrics`` (a dict of
-  floats, as the single env's). On a final step these are the values of that last step, not of
-  the reset that followed, exactly like the single env's final info;
+* ``infos`` is a list of one dict per sub-env, made from the vector env's dict of arrays. With
+  ``infos="full"``: every step, the per-env scalars (``body_acc``, ``deflection``, ``tire_force``,
+  ``current``, ``road_height``, ``time``, the ``reward_<term>`` values, ``action_clipped``,
+  ``clipped_actions``, ``non_finite_state``). With ``infos="episode"`` (the default, what SB3's
+  algorithms, ``VecMonitor`` and ``EvalCallback`` read): empty dicts except on a sub-env's final
+  step. On a final step, in both modes, the scalars of that last step (not of the reset that
+  followed, exactly like the single env's final info) and ``episode_metrics`` (a dict of floats,
+  as the single env's);
 * the spaces are the single-env spaces.
 
 **Action rescaling.** The agent acts in ``Box(-1, 1, (d,), float32)``; the adapter maps an
@@ -52,11 +54,14 @@ from mr_suspension_env.suites import training_roads
 from mr_suspension_env.vector_env import MRQuarterCarVectorEnv
 
 __all__ = [
+    "INFO_MODES",
     "SB3VecEnvAdapter",
     "action_to_current",
     "current_to_action",
 ]
 
+#: The adapter's ``infos`` options: per-step infos on final steps only, or on every step.
+INFO_MODES = ("episode", "full")
 # vector-env info keys that are not per-env scalars
 _SPECIAL_KEYS = frozenset({"final_obs", "final_info", "episode_metrics"})
 
@@ -82,6 +87,17 @@ class SB3VecEnvAdapter(VecEnv):
         autoreset mode to adapt (then ``road`` and ``env_kwargs`` must not be given).
     road : Road, str, sequence of them, or None
         Road of every sub-env, or one per sub-env; ``None``: :func:`training_roads`.
+    twin_current : float or None
+        The common-road twin (an option for variance reduction): each car is paired with a twin
+        car on the same road realisation, in the same vector env (one kernel call steps both),
+        holding this constant current [A] (0: passive 0 A); the reward is the car's minus its
+        twin's, a baseline that does not depend on the action. The twins' rows are not exposed.
+        A car whose episode terminates early (a non-finite state) leaves its twin a realisation
+        behind from then on (the baseline stays independent of the action).
+    infos : "episode" or "full"
+        Per-step infos only on final steps (default: building 64 dicts of scalars each step would
+        cost more than the simulation) or on every step (what reward wrappers that read the
+        ``reward_<term>`` or signal infos need).
     **env_kwargs
         The vector env's other keyword arguments (``reward_weights``, ``observation``, ``params``,
         ``damper``, ``duration``, ``control_dt``, ...).
@@ -94,25 +110,41 @@ class SB3VecEnvAdapter(VecEnv):
     """
 
     def __init__(self, num_envs: int | MRQuarterCarVectorEnv = 16, *,
-                 road: Road | str | Sequence[Road | str] | None = None, **env_kwargs: Any) -> None:
+                 road: Road | str | Sequence[Road | str] | None = None, infos: str = "episode",
+                 twin_current: float | None = None, **env_kwargs: Any) -> None:
+        if infos not in INFO_MODES:
+            raise ValueError(f"infos must be one of {list(INFO_MODES)}, got {infos!r}")
+        self.infos = infos
         if isinstance(num_envs, MRQuarterCarVectorEnv):
             if road is not None or env_kwargs:
                 raise TypeError("pass road and env keyword arguments only when num_envs is an int")
             if num_envs.autoreset_mode is not AutoresetMode.SAME_STEP:
                 raise ValueError("SB3VecEnvAdapter needs a vector env in SAME_STEP autoreset mode "
                                  f"(got {num_envs.autoreset_mode})")
+            if infos == "full" and not num_envs.step_infos:
+                raise ValueError("infos='full' needs a vector env built with step_infos=True")
+            if twin_current is not None:
+                raise TypeError("pass twin_current only when num_envs is an int (the adapter builds the twins)")
             venv = num_envs
+            n = venv.num_envs
         else:
             if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
                 raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
             if "autoreset_mode" in env_kwargs:
                 raise TypeError("the adapter always uses SAME_STEP autoreset; do not pass autoreset_mode")
+            n = int(num_envs)
             if road is None:
-                road = training_roads(int(num_envs))
-            venv = MRQuarterCarVectorEnv(int(num_envs), autoreset_mode=AutoresetMode.SAME_STEP,
-                                         road=road, **env_kwargs)
+                road = training_roads(n)
+            rows = n
+            if twin_current is not None:
+                roads = [road] * n if isinstance(road, (Road, str)) else list(road)
+                road, rows = roads + roads, 2 * n
+            venv = MRQuarterCarVectorEnv(rows, autoreset_mode=AutoresetMode.SAME_STEP,
+                                         road=road, step_infos=infos == "full", **env_kwargs)
         self.venv = venv
-        n = venv.num_envs
+        self.twin_current = None if twin_current is None else float(twin_current)
+        if twin_current is not None and not 0.0 <= self.twin_current <= venv.task.max_current:
+            raise ValueError(f"twin_current must be in [0, {venv.task.max_current}] A, got {twin_current!r}")
         self.roads: tuple[Road, ...] = tuple(venv.task.road_for(i) for i in range(n))
         self.action_mapping = UnitActionMapping.of_space(venv.single_action_space)
         self._actions: NDArray[np.float32] | None = None
@@ -153,8 +185,14 @@ class SB3VecEnvAdapter(VecEnv):
             if any(s is None for s in self._seeds):
                 raise ValueError(f"seed all sub-envs or none, got {self._seeds}")
             seeds = [int(s) for s in self._seeds]  # type: ignore[arg-type]
+        if self.twin_current is not None:
+            if seeds is None and not self._started:  # the twins need their cars' generators
+                seeds = [int(s) for s in np.random.SeedSequence().generate_state(self.num_envs)]
+            seeds = None if seeds is None else seeds + seeds
         obs, info = self.venv.reset(seed=seeds)
-        self.reset_infos = self._split(info, np.zeros(self.num_envs, dtype=np.bool_))
+        obs = obs[:self.num_envs]
+        self.reset_infos = self._split(info, np.zeros(self.venv.num_envs, dtype=np.bool_)) \
+            if self.infos == "full" else [{} for _ in range(self.num_envs)]
         self._reset_seeds()
         self._reset_options()
         self._started = True
@@ -170,10 +208,32 @@ class SB3VecEnvAdapter(VecEnv):
         if not self._started:
             raise RuntimeError("call reset() before stepping")
         actions, self._actions = self._actions, None
+        n = self.num_envs
+        if self.twin_current is not None:
+            if self.venv.task.action == "force":
+                twin = self.venv.force_for_current(self.twin_current)[n:, None]
+            else:
+                twin = np.full((n, 1), self.twin_current)
+            actions = np.concatenate([actions, twin.astype(np.float32)])
         obs, rewards, terminated, truncated, info = self.venv.step(actions)
+        all_dones = terminated | truncated
+        if self.twin_current is not None:
+            twin_rewards = rewards[n:]
+            obs, rewards, terminated, truncated = obs[:n], rewards[:n] - twin_rewards, terminated[:n], truncated[:n]
         dones = terminated | truncated
         rewards = np.asarray(rewards).astype(np.float32)
-        infos = self._split(info, dones)
+        if self.infos == "full":
+            infos = self._split(info, all_dones)
+            if self.twin_current is not None:
+                for k, value in enumerate(twin_rewards.tolist()):
+                    infos[k]["reward_twin"] = value
+        elif dones.any():
+            infos = [{} for _ in range(n)]
+            for i, final in zip(np.flatnonzero(all_dones), self._final_infos(info, all_dones)):
+                if i < n:
+                    infos[i] = final
+        else:
+            infos = [{} for _ in range(n)]
         if dones.any():
             final_obs = info["final_obs"]
             for i in np.flatnonzero(dones):
@@ -184,21 +244,26 @@ class SB3VecEnvAdapter(VecEnv):
     def _split(self, info: Mapping[str, Any], dones: NDArray[np.bool_]) -> list[dict[str, Any]]:
         """The vector info dict of arrays as one dict of Python scalars per sub-env; the
         sub-envs that ended take their final-step values from ``final_info``."""
-        n = self.num_envs
+        n = self.venv.num_envs
         infos = self._columns(info, range(n), n)
         if dones.any():
-            final = info["final_info"]
-            ended = np.flatnonzero(dones)
-            finals = self._columns(final, ended, n)
-            metrics = final.get("episode_metrics")
+            for i, final in zip(np.flatnonzero(dones), self._final_infos(info, dones)):
+                infos[i] = final
+        return infos[:self.num_envs]
+
+    def _final_infos(self, info: Mapping[str, Any], dones: NDArray[np.bool_]) -> list[dict[str, Any]]:
+        """The final-step infos of the sub-envs that ended (in index order), with their metrics."""
+        final = info["final_info"]
+        ended = np.flatnonzero(dones)
+        finals = self._columns(final, ended, self.venv.num_envs)
+        metrics = final.get("episode_metrics")
+        if metrics is not None:
             for k, i in enumerate(ended):
-                infos[i] = finals[k]
-                if metrics is not None:
-                    infos[i]["episode_metrics"] = {
-                        key: (value[i].item() if isinstance(value[i], np.generic) else value[i])
-                        for key, value in metrics.items()
-                        if not key.startswith("_") and metrics[f"_{key}"][i]}
-        return infos
+                finals[k]["episode_metrics"] = {
+                    key: (value[i].item() if isinstance(value[i], np.generic) else value[i])
+                    for key, value in metrics.items()
+                    if not key.startswith("_") and metrics[f"_{key}"][i]}
+        return finals
 
     @staticmethod
     def _columns(info: Mapping[str, Any], rows: Iterable[int], n: int) -> list[dict[str, Any]]:

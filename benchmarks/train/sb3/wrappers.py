@@ -4,6 +4,9 @@
   by the road-velocity PSD G0 = (2 pi n0)^2 Gd(n0) V of the sub-env's ISO road relative to class C
   at 20 m/s, so that smooth slow roads weigh as much as rough fast ones (the comfort cost of a
   linear car grows in proportion to G0).
+* :class:`VecTermNormalize` divides each weighted cost term of the reward by a running estimate
+  of its standard deviation before summing (per-term normalisation: terms of very different
+  scales, such as a_w^2 and the tire-force term, then pull on the gradient alike).
 * :class:`VecWkComfort` replaces the env's unweighted comfort term -w (z_s'')^2 by the
   Wk-weighted one -w a_wk^2, a_wk being the body acceleration at the end of each control period
   through a causal digital ISO 2631-1 Wk filter at the control rate (:func:`wk_control_rate_sos`),
@@ -26,8 +29,9 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
 from mr_suspension_env.roads import ISO8608, Road
+from mr_suspension_env.step import REWARD_TERM_KEYS
 
-__all__ = ["VecRewardScale", "VecWkComfort", "road_reward_scale", "wk_control_rate_sos"]
+__all__ = ["VecRewardScale", "VecWkComfort", "VecTermNormalize", "road_reward_scale", "wk_control_rate_sos"]
 
 
 def road_reward_scale(road: Road) -> float:
@@ -70,6 +74,9 @@ class VecWkComfort(VecEnvWrapper):
     sub-envs' ``body_acc`` and ``reward_comfort`` infos, ``control_dt`` and ``task.reward_weights``."""
 
     def __init__(self, venv: VecEnv) -> None:
+        if getattr(venv.unwrapped, "infos", "full") != "full":
+            raise ValueError("VecWkComfort reads the per-step body_acc and reward_comfort infos: build the adapter "
+                             "with SB3VecEnvAdapter(..., infos='full')")
         super().__init__(venv)
         self.comfort_weight = float(venv.get_attr("task", [0])[0].reward_weights["comfort"])
         dt = float(venv.get_attr("control_dt", [0])[0])
@@ -142,3 +149,48 @@ class _StreamingSOS:
             self.z[k, 1] = b2 * y - a2 * out
             y = out
         return y
+
+
+class VecTermNormalize(VecEnvWrapper):
+    """The reward as the sum of the env's weighted cost terms (the ``reward_<term>`` infos), each
+    divided by the running standard deviation of its per-step values (statistics updated while
+    ``training``); what the terms do not account for (a termination penalty) is kept as is.
+    Needs the adapter's per-step infos (``SB3VecEnvAdapter(..., infos="full")``)."""
+
+    def __init__(self, venv: VecEnv, epsilon: float = 1e-8) -> None:
+        if getattr(venv.unwrapped, "infos", "full") != "full":
+            raise ValueError("VecTermNormalize reads the per-step reward_<term> infos: build the adapter with "
+                             "SB3VecEnvAdapter(..., infos='full')")
+        if getattr(venv.unwrapped, "twin_current", None) is not None:
+            raise ValueError("VecTermNormalize normalises the car's own terms; it does not combine with the twin")
+        super().__init__(venv)
+        size = len(REWARD_TERM_KEYS)
+        # Chan et al.'s batch update from zero samples (SB3's RunningMeanStd starts from a prior
+        # of variance 1, which would swamp terms of variance far below 1e-6, such as the effort)
+        self.count, self.mean, self.m2 = 0, np.zeros(size), np.zeros(size)
+        self.epsilon = float(epsilon)
+        self.training = True
+
+    def reset(self) -> VecEnvObs:
+        return self.venv.reset()
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, rewards, dones, infos = self.venv.step_wait()
+        terms = np.array([[info[key] for key in REWARD_TERM_KEYS] for info in infos], dtype=np.float64)
+        if self.training:
+            self._update(terms)
+        scaled = (terms / np.sqrt(self.var + self.epsilon)).sum(axis=1)
+        return obs, (scaled + (rewards - terms.sum(axis=1))).astype(np.float32), dones, infos
+
+    @property
+    def var(self) -> NDArray[np.float64]:
+        """Population variance of each term's values seen so far (1 before any)."""
+        return self.m2 / self.count if self.count else np.ones_like(self.m2)
+
+    def _update(self, batch: NDArray[np.float64]) -> None:
+        n, mean = len(batch), batch.mean(axis=0)
+        total = self.count + n
+        delta = mean - self.mean
+        self.m2 = self.m2 + ((batch - mean) ** 2).sum(axis=0) + delta ** 2 * self.count * n / total
+        self.mean = self.mean + delta * n / total
+        self.count = total

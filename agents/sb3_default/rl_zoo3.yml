@@ -1,0 +1,32 @@
+# rl_zoo3 hyperparameters of agents/sb3_default (written by python -m benchmarks.train.sb3.zoo --update-reference from the preset; do not edit by hand).
+#   python -m rl_zoo3.train --algo ppo --env MRQuarterCar-v0 --gym-packages mr_suspension_env \
+#       --conf-file agents/sb3_default/rl_zoo3.yml --seed 0 -f runs/zoo
+# Not expressible in rl_zoo3, so not here: the seed plan's training roads (ISO 8608 B-D at 36-108 km/h, one per sub-env): rl_zoo3's envs drive the env's default road; the common-road twin at 0 A (the reward is the env's).
+MRQuarterCar-v0:
+  n_envs: 64
+  n_timesteps: 8192000.0
+  policy: MlpPolicy
+  normalize: true
+  learning_rate: 0.001
+  batch_size: 2000
+  n_steps: 2000
+  n_epochs: 5
+  gamma: 0.998
+  gae_lambda: 1.0
+  clip_range: 0.2
+  ent_coef: 0.0
+  use_sde: true
+  sde_sample_freq: -1
+  policy_kwargs: 'dict(net_arch={''pi'': [], ''vf'': [64, 64]}, log_std_init=-3.0)'
+  env_kwargs:
+    observation:
+    - deflection
+    - deflection_rate
+    - body_vel
+    - body_acc
+    - wheel_vel
+    - current
+    - wk_state
+    action: force
+    duration: 10.0
+  callback: benchmarks.train.sb3.callbacks.FreezeLogStd

@@ -1,0 +1,118 @@
+"""sb3-contrib's ARS beside the project's numpy ARS, on the same roads and the same wall time.
+
+Both search a linear force law with the ``ars_default`` preset's settings (its observation,
+the force action, the env's reward, 16 directions, all 16 kept, delta_std 0.05, step 0.05, 5 s
+episodes on 12 training roads per candidate): the project's for the preset's 800 iterations,
+sb3-contrib's for the same wall time, on one core each, one after the other. sb3-contrib's
+``ARS`` evaluates its 32 candidates one after the other through SB3's ``evaluate_policy`` on an
+SB3 ``VecEnv`` of the 12 roads (``SB3VecEnvAdapter``, observations normalised by ``VecNormalize``,
+as its docs recommend), each candidate on the next realisations of the roads; the project's ARS
+runs all 384 cars of an iteration in one vector-env call, every candidate on the same
+realisations. Reported: iterations and env steps done, env steps/s, and the held-out a_w of
+each result on the benchmark's held-out ISO B-D roads (3 seeds per case) beside tuned skyhook.
+
+    python -m benchmarks.train.ars.contrib [--out runs/ars-contrib]
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.cli import Parser, check_output_folder
+from benchmarks.reporting import RUNS, display_path, markdown_table, write_atomic
+from benchmarks.train.ars.cli import build_parser, config_from_args, write_agent
+from benchmarks.train.ars.search import ARSConfig, train
+from benchmarks.train.held_out import AGENT, evaluate_agent
+from mr_suspension_env.suites import HELD_OUT_SUITE, training_roads
+
+__all__ = ["train_contrib", "main"]
+
+
+def _project_config(seed: int = 0) -> ARSConfig:
+    """The ``ars_default`` preset's configuration (its 800 iterations)."""
+    return config_from_args(build_parser().parse_args(["--preset", "ars_default"]), seed)
+
+
+def train_contrib(minutes: float, out: Path, seed: int = 0) -> dict[str, float]:
+    """sb3-contrib ARS for ``minutes`` of wall time; the agent (an SB3 folder) into ``out``."""
+    from sb3_contrib import ARS
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from benchmarks.train.sb3.run import write_agent as write_sb3_agent
+    from benchmarks.train.sb3.config import TrainingConfig
+    from benchmarks.train.sb3.vec_env import SB3VecEnvAdapter
+    from controllers.agents.action import UnitActionMapping
+
+    config = _project_config(seed)
+    env_kwargs = {**dict(config.env_kwargs), "observation": config.observation, "duration": config.episode_duration}
+    env = VecNormalize(SB3VecEnvAdapter(config.roads_per_iteration, road=training_roads(config.roads_per_iteration),
+                                        **env_kwargs), norm_reward=False)
+    env.seed(seed)
+    model = ARS("LinearPolicy", env, n_delta=config.directions, n_top=config.top_directions,
+                learning_rate=config.learning_rate, delta_std=config.delta_std,
+                n_eval_episodes=config.roads_per_iteration, seed=seed, device="cpu")
+    deadline = time.perf_counter() + 60.0 * minutes
+
+    class Deadline(BaseCallback):
+        def _on_step(self) -> bool:
+            return time.perf_counter() < deadline
+
+    start = time.perf_counter()
+    model.learn(total_timesteps=10**12, callback=Deadline())
+    wall = time.perf_counter() - start
+    out.mkdir(parents=True, exist_ok=True)
+    model.save(out / "model.zip")
+    env.save(str(out / "vecnormalize.pkl"))
+    names = env.get_attr("observation_names", [0])[0]
+    action = UnitActionMapping.of_space(env.get_attr("single_action_space", [0])[0])
+    record = TrainingConfig(env_kwargs=env_kwargs)  # the agent's env options; its algorithm is ARS
+    write_sb3_agent(out / "model.zip", out / "vecnormalize.pkl", out, record, names, action, algo="ars")
+    return {"iterations": float(model._n_updates), "env_steps": float(model.num_timesteps), "wall_s": wall,
+            "steps_per_s": model.num_timesteps / wall}
+
+
+def train_project(out: Path, seed: int = 0) -> dict[str, float]:
+    """The project's ARS, the ``ars_default`` preset (800 iterations), into ``out``."""
+    config = _project_config(seed)
+    start = time.perf_counter()
+    result = train(config)
+    wall = time.perf_counter() - start
+    write_agent(result, config, out)
+    return {"iterations": float(config.iterations), "env_steps": float(result.env_steps), "wall_s": wall,
+            "steps_per_s": result.env_steps / wall}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = Parser(prog="python -m benchmarks.train.ars.contrib", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, default=RUNS / "ars-contrib", help="output folder (untracked)")
+    args = parser.parse_args(argv)
+    check_output_folder(args.out)
+    runs = {"project ARS (numpy, common roads)": args.out / "project", "sb3-contrib ARS": args.out / "sb3_contrib"}
+    rows, numbers = [], {}
+    wall = 0.0
+    for name, folder in runs.items():
+        stats = train_project(folder) if not wall else train_contrib(wall / 60.0, folder)
+        wall = wall or stats["wall_s"]
+        scores = evaluate_agent(folder, ("skyhook",), n_seeds=3, cases=HELD_OUT_SUITE)
+        a_w, skyhook = np.array(scores[AGENT]["a_w_all"]), np.array(scores["skyhook"]["a_w_all"])
+        numbers[name] = {**stats, "a_w": float(a_w.mean()), "skyhook_a_w": float(skyhook.mean())}
+        rows.append([name, f"{stats['iterations']:.0f}", f"{stats['env_steps']:,.0f}", f"{stats['steps_per_s']:,.0f}",
+                     f"{a_w.mean():.4f}", f"{a_w.mean() / skyhook.mean():.3f}"])
+        print(f"{name}: {rows[-1][1:]}", file=sys.stderr)
+    table = markdown_table(["trainer", "iterations", "env steps", "env steps/s", "held-out a_w", "x skyhook"], rows)
+    write_atomic(args.out / "comparison.md", table + "\n")
+    write_atomic(args.out / "comparison.json", json.dumps(numbers, indent=2) + "\n")
+    print(table)
+    print(f"written to {display_path(args.out)}/")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
