@@ -49,7 +49,7 @@ ALGORITHM_CLASSES: dict[str, tuple[str, str]] = {
 #: model zip is recognised without unpickling it).
 ALGORITHM_SIGNATURES: dict[str, frozenset[str]] = {
     "td3": frozenset({"policy_delay", "target_policy_noise"}), "sac": frozenset({"ent_coef", "target_entropy"}),
-    "ppo": frozenset({"clip_range", "n_epochs", "gae_lambda"}), "ars": frozenset({"n_delta", "delta_std"})}
+    "ppo": frozenset({"clip_range", "n_epochs", "gae_lambda"}), "ars": frozenset({"n_delta", "delta_std_schedule"})}
 
 
 class AgentFileError(ValueError):

@@ -42,7 +42,6 @@ def _project_config(seed: int = 0) -> ARSConfig:
 def train_contrib(minutes: float, out: Path, seed: int = 0) -> dict[str, float]:
     """sb3-contrib ARS for ``minutes`` of wall time; the agent (an SB3 folder) into ``out``."""
     from sb3_contrib import ARS
-    from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
     from benchmarks.train.sb3.run import write_agent as write_sb3_agent
@@ -58,14 +57,12 @@ def train_contrib(minutes: float, out: Path, seed: int = 0) -> dict[str, float]:
     model = ARS("LinearPolicy", env, n_delta=config.directions, n_top=config.top_directions,
                 learning_rate=config.learning_rate, delta_std=config.delta_std,
                 n_eval_episodes=config.roads_per_iteration, seed=seed, device="cpu")
-    deadline = time.perf_counter() + 60.0 * minutes
-
-    class Deadline(BaseCallback):
-        def _on_step(self) -> bool:
-            return time.perf_counter() < deadline
-
+    # sb3-contrib's ARS ignores a callback's stop: learn one iteration (every candidate once on
+    # the roads) at a time until the wall time is spent
+    iteration = model.pop_size * config.roads_per_iteration * int(round(config.episode_duration / 0.005))
     start = time.perf_counter()
-    model.learn(total_timesteps=10**12, callback=Deadline())
+    while time.perf_counter() - start < 60.0 * minutes:
+        model.learn(total_timesteps=iteration, reset_num_timesteps=False)
     wall = time.perf_counter() - start
     out.mkdir(parents=True, exist_ok=True)
     model.save(out / "model.zip")
@@ -98,7 +95,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     rows, numbers = [], {}
     wall = 0.0
     for name, folder in runs.items():
-        stats = train_project(folder) if not wall else train_contrib(wall / 60.0, folder)
+        done = folder / "stats.json"
+        if done.is_file():  # a finished trainer of an interrupted comparison is kept
+            stats = json.loads(done.read_text())
+        else:
+            stats = train_project(folder) if not wall else train_contrib(wall / 60.0, folder)
+            write_atomic(done, json.dumps(stats, indent=2) + "\n")
         wall = wall or stats["wall_s"]
         scores = evaluate_agent(folder, ("skyhook",), n_seeds=3, cases=HELD_OUT_SUITE)
         a_w, skyhook = np.array(scores[AGENT]["a_w_all"]), np.array(scores["skyhook"]["a_w_all"])
