@@ -60,7 +60,7 @@ def test_sb3_runs_are_refused_over_a_finished_run_and_resumed_only_alike(tmp_pat
     pytest.importorskip("stable_baselines3")
     from benchmarks.train.sb3 import cli as train_agent
 
-    tiny = ["--total-steps", "64", "--num-envs", "2", "--eval-envs", "2", "--eval-freq", "0", "--net", "8",
+    tiny = ["--algo", "sac", "--total-steps", "64", "--num-envs", "2", "--eval-envs", "2", "--eval-freq", "0", "--net", "8",
             "--learning-starts", "32", "--batch-size", "16", "--buffer-size", "200", "--duration", "0.2",
             "--no-progress-bar", "--verbose", "0", "--held-out-seeds", "0", "--max-minutes", "0",
             "--throughput-steps", "0"]

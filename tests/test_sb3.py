@@ -257,9 +257,9 @@ def test_train_main_writes_the_agent_and_the_report(tiny_agent: Path):
     assert record["warm_start"] is None and record["config"]["warm_start"] is None
     assert meta["training"] == "from scratch"
     assert "Training run: SAC from scratch" in (tiny_agent / "TRAINING.md").read_text()
-    assert record["sessions"][0]["command"].startswith("mr-train-agent --total-steps 200")
+    assert record["sessions"][0]["command"].startswith("mr-train-agent --algo sac --total-steps 200")
     assert record["wall_time_s"] > 0
-    assert "mr-train-agent --total-steps 200" in (tiny_agent / "TRAINING.md").read_text()
+    assert "mr-train-agent --algo sac --total-steps 200" in (tiny_agent / "TRAINING.md").read_text()
     assert (tiny_agent / "eval" / "evaluations.npz").is_file()
     assert len(list((tiny_agent / "checkpoints").glob("ckpt_*.json"))) == 2  # the last two are kept
 
@@ -280,7 +280,7 @@ def test_resume_continues_from_the_last_checkpoint(tiny_agent: Path, tmp_path: P
 @pytest.mark.slow
 @pytest.mark.parametrize("algo", ["td3", "ppo"])
 def test_other_algorithms_train(tmp_path: Path, algo: str):
-    extra = ["--n-steps", "32"] if algo == "ppo" else []
+    extra = ["--rollout-steps", "32"] if algo == "ppo" else []
     args = [a for a in TINY if a not in ()]
     if algo == "ppo":  # no replay buffer options
         for option in ("--learning-starts", "--buffer-size"):

@@ -77,7 +77,7 @@ def test_interrupted_training_sweep_resumes_from_the_tune_checkpoint(tmp_path: P
     pytest.importorskip("stable_baselines3", reason="trials are SB3 runs (the rl extra)")
     command = [sys.executable, "-m", "benchmarks.train.sb3.sweep", "--seeds", "0", "--total-steps", "512",
                "--chunks", "2", "--out", str(tmp_path), "--workers", "1", "--",
-               "--algo", "ppo", "--num-envs", "4", "--n-steps", "64", "--batch-size", "64",
+               "--algo", "ppo", "--num-envs", "4", "--rollout-steps", "64", "--batch-size", "64",
                "--held-out-seeds", "0", "--throughput-steps", "0"]
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     deadline = time.monotonic() + 300
