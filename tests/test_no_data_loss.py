@@ -171,12 +171,12 @@ def test_mr_train_ars_keeps_its_progress_on_sigint_and_resumes(tmp_path: Path) -
                "--top-directions", "2", "--roads", "3", "--episode-duration", "0.5", "--eval-every", "1",
                "--throughput-steps", "0", "--quiet", "--out", str(tmp_path)]
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + 300
     while not (tmp_path / "checkpoint.json").is_file() and time.monotonic() < deadline:
         time.sleep(0.05)
     time.sleep(1.0)
     process.send_signal(signal.SIGINT)
-    _, err = process.communicate(timeout=60)
+    _, err = process.communicate(timeout=300)  # a loaded 2-core CI machine compiles slowly
     assert process.returncode == 130 and "--resume" in err
     done = json.loads((tmp_path / "checkpoint.json").read_text())["iteration"]
     assert 0 < done < 400
