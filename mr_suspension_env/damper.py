@@ -210,8 +210,7 @@ class Damper(abc.ABC):
                 ) -> tuple[NDArray[np.float64] | float, NDArray[np.bool_] | bool]:
         """(:meth:`current_for_force`, whether each desired force lies outside the feasible
         range between the forces at 0 A and at max_current) in one pass."""
-        if not (isinstance(tolerance, (int, float)) and math.isfinite(tolerance) and tolerance >= 0.0):
-            raise ValueError(f"tolerance must be a finite force >= 0 [N], got {tolerance!r}")
+        tolerance = check_nonnegative("tolerance", tolerance)  # a force [N]
         f_arr, v_arr = np.broadcast_arrays(_as_float_array("desired_force", desired_force),
                                            _as_float_array("v", v))
         shape = v_arr.shape
