@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -17,6 +18,7 @@ pytest.importorskip("stable_baselines3")
 from benchmarks.train.sb3 import cli as train_agent  # noqa: E402
 from benchmarks.train.sb3.config import ConfigError, TrainingConfig  # noqa: E402
 from benchmarks.train.sb3.models import make_train_env, new_model  # noqa: E402
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: E402
 
 SMALL = ["--num-envs", "2", "--duration", "0.2"]
 
@@ -111,26 +113,45 @@ def test_the_committed_rl_zoo3_files_are_the_presets():
 
 
 @pytest.mark.slow
-def test_rl_zoo3_trains_the_preset_with_a_frozen_std(tmp_path: Path):
-    """A short rl_zoo3 run of sb3_default's file (fewer steps and envs); the model keeps the
-    preset's networks and its frozen exploration std."""
+def test_rl_zoo3_trains_the_preset_with_a_frozen_std_and_the_run_imports_as_an_agent(tmp_path: Path):
+    """A short rl_zoo3 run of sb3_default's file (fewer steps and envs): the model keeps the
+    preset's networks and its frozen exploration std, acts in [-1, 1] (RescaleAction), and the
+    import writes an agent folder that acts like the rl_zoo3 model and is scored on the held-out roads."""
     pytest.importorskip("rl_zoo3")
     from stable_baselines3 import PPO
 
+    from benchmarks.train.sb3.zoo import main as zoo_main
     from benchmarks.train.sb3.zoo import preset_config
+    from controllers.agents import load_agent
 
     root = Path(__file__).resolve().parents[1]
     command = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "MRQuarterCar-v0",
                "--gym-packages", "mr_suspension_env", "--conf-file", str(root / "agents/sb3_default/rl_zoo3.yml"),
-               "--seed", "0", "-f", str(tmp_path), "-n", "800", "--eval-freq", "-1",
+               "--seed", "3", "-f", str(tmp_path), "-n", "800", "--eval-freq", "-1",
                "--hyperparams", "n_steps:100", "batch_size:200", "n_envs:2"]
     done = subprocess.run(command, cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
-    model = PPO.load(next(tmp_path.glob("ppo/MRQuarterCar-v0_*/MRQuarterCar-v0.zip")))
+    run = next(tmp_path.glob("ppo/MRQuarterCar-v0_*"))
+    model = PPO.load(run / "MRQuarterCar-v0.zip")
     hp = preset_config("sb3_default").hyperparameters
     assert np.all(model.policy.log_std.detach().numpy() == hp["log_std_init"])
     assert len(model.policy.mlp_extractor.policy_net) == len(hp["actor_net"]) * 2
     assert json.loads(json.dumps(model.n_steps)) == 100
+    assert model.action_space.low.tolist() == [-1.0] and model.action_space.high.tolist() == [1.0]
+
+    out = tmp_path / "agent"
+    assert zoo_main(["--import-run", str(run), "--out", str(out), "--held-out-seeds", "1"]) == 0
+    assert "run seed 3" in (out / "held_out.md").read_text()
+    with pytest.raises(SystemExit) as exit_info:  # a second import does not overwrite the first
+        zoo_main(["--import-run", str(run), "--out", str(out)])
+    assert exit_info.value.code == 2
+    env = gym.make("MRQuarterCar-v0", **preset_config("sb3_default").env_kwargs)
+    policy = load_agent(env, out)
+    obs, _ = env.reset(seed=5)
+    statistics = VecNormalize.load(str(run / "MRQuarterCar-v0" / "vecnormalize.pkl"), DummyVecEnv([lambda: env]))
+    unit, _ = model.predict(statistics.normalize_obs(obs[None]), deterministic=True)
+    force, _ = policy.predict(obs, deterministic=True)
+    np.testing.assert_allclose(force, -4000.0 + (np.clip(unit[0], -1, 1) + 1.0) / 2.0 * 8000.0, rtol=1e-5)
 
 
 def test_a_privileged_critic_sees_what_the_actor_does_not():

@@ -1,7 +1,8 @@
 # rl_zoo3 hyperparameters of agents/sb3_default (written by python -m benchmarks.train.sb3.zoo --update-reference from the preset; do not edit by hand).
 #   python -m rl_zoo3.train --algo ppo --env MRQuarterCar-v0 --gym-packages mr_suspension_env \
-#       --conf-file agents/sb3_default/rl_zoo3.yml --seed 0 -f runs/zoo
-# Not expressible in rl_zoo3, so not here: the seed plan's training roads (ISO 8608 B-D at 36-108 km/h, one per sub-env): rl_zoo3's envs drive the env's default road; the common-road twin at 0 A (the reward is the env's).
+#       --conf-file agents/sb3_default/rl_zoo3.yml --seed 0 --eval-freq -1 -f runs/zoo
+#   python -m benchmarks.train.sb3.zoo --import-run runs/zoo/ppo/MRQuarterCar-v0_1 --preset sb3_default
+# The training roads are drawn per episode (TrainingRoads) where the preset spreads them over its cars; --eval-freq -1: rl_zoo3 2.9's eval env does not get this file's env_kwargs (the import's held-out table is the evaluation).
 MRQuarterCar-v0:
   n_envs: 64
   n_timesteps: 8192000.0
@@ -29,4 +30,11 @@ MRQuarterCar-v0:
     - wk_state
     action: force
     duration: 10.0
+  env_wrapper:
+  - mr_suspension_env.wrappers.CommonRoadTwin:
+      current: 0.0
+  - mr_suspension_env.wrappers.TrainingRoads
+  - gymnasium.wrappers.RescaleAction:
+      min_action: -1.0
+      max_action: 1.0
   callback: benchmarks.train.sb3.callbacks.FreezeLogStd

@@ -136,8 +136,9 @@ def _rival_note(rival: Path, runs: Mapping[int, Mapping[str, Any]], references: 
         return f"\nNo comparison with {display_path(rival)}: no such file.\n"
     other = json.loads(rival.read_text(encoding="utf-8"))
     skyhook = np.asarray(references["skyhook"]["a_w_all"])
-    if not np.allclose(np.asarray(other["references"]["skyhook"]["a_w_all"]), skyhook, rtol=SAME_REALISATION,
-                       atol=0.0):
+    theirs_skyhook = np.asarray(other["references"]["skyhook"]["a_w_all"])
+    if theirs_skyhook.shape != skyhook.shape or not np.allclose(theirs_skyhook, skyhook, rtol=SAME_REALISATION,
+                                                                atol=0.0):
         return f"\nNo comparison with {display_path(rival)}: it was scored on other realisations.\n"
     theirs = np.mean([r["a_w_all"] for r in other["runs"].values()], axis=0)
     ours = np.mean([r["a_w_all"] for r in runs.values()], axis=0)
