@@ -136,10 +136,13 @@ def action_to_command(task: SuspensionTask, action: object,
     """The single env's action: (current [A], whether it was clipped)."""
     if task.action == "current":
         return check_command(action, task.max_current)
-    value = _single_value(action)
-    out = np.empty(1)
-    clipped = actions_to_commands(task, np.array([[value]]), signals, out)
-    return float(out[0]), bool(clipped[0])
+    force = _single_value(action)  # the desired force [N]
+    limit = task.max_force
+    clipped = force < -_count_limit(limit) or force > _count_limit(limit)  # type: ignore[arg-type]
+    force = min(max(force, -limit), limit)  # type: ignore[type-var]
+    rate = float(signals[_RATE, 0])  # deflection rate [m/s]
+    current, outside = task.damper.current_for_scalar(force, rate, task.force_tolerance)  # type: ignore[union-attr]
+    return current, clipped or outside
 
 
 def _count_limit(bound: float) -> float:

@@ -131,18 +131,23 @@ def _evaluate(v: NDArray[np.float64], current: NDArray[np.float64], table: NDArr
 
 
 @njit(cache=True)
+def _invert_one(desired: float, v: float, table: NDArray[np.float64], max_current: float,
+                tolerance: float) -> tuple[float, bool]:
+    a_val, b_val, _, _ = damper_parts(v, table)
+    at_max = a_val + max_current * b_val
+    outside = desired < min(a_val, at_max) or desired > max(a_val, at_max)
+    if b_val == 0.0:  # the current has no effect at this velocity
+        return 0.0, outside
+    nearest = min(max((desired - a_val) / b_val, 0.0), max_current)
+    # the least current whose force is within the tolerance of the nearest feasible one
+    return (max(nearest - tolerance / abs(b_val), 0.0) if tolerance > 0.0 else nearest), outside
+
+
+@njit(cache=True)
 def _invert(desired: NDArray[np.float64], v: NDArray[np.float64], table: NDArray[np.float64],
             max_current: float, tolerance: float, out: NDArray[np.float64], outside: NDArray[np.bool_]) -> None:
     for i in range(v.size):
-        a_val, b_val, _, _ = damper_parts(v[i], table)
-        at_max = a_val + max_current * b_val
-        outside[i] = desired[i] < min(a_val, at_max) or desired[i] > max(a_val, at_max)
-        if b_val == 0.0:  # the current has no effect at this velocity
-            out[i] = 0.0
-        else:
-            nearest = min(max((desired[i] - a_val) / b_val, 0.0), max_current)
-            # the least current whose force is within the tolerance of the nearest feasible one
-            out[i] = max(nearest - tolerance / abs(b_val), 0.0) if tolerance > 0.0 else nearest
+        out[i], outside[i] = _invert_one(desired[i], v[i], table, max_current, tolerance)
 
 
 def _as_float_array(name: str, value: ArrayLike) -> NDArray[np.float64]:
@@ -226,6 +231,11 @@ class Damper(abc.ABC):
         """:meth:`realise` into ``out`` and ``outside`` without checks (1-D float64 arrays of one
         size, finite; the env's per-step path)."""
         _invert(desired_force, v, self.table, self.max_current, tolerance, out, outside)
+
+    def current_for_scalar(self, desired_force: float, v: float, tolerance: float) -> tuple[float, bool]:
+        """:meth:`realise` of one finite force [N] at one deflection rate [m/s], unchecked (the
+        single env's per-step path): (current [A], whether the force is outside the feasible range)."""
+        return _invert_one(desired_force, v, self.table, self.max_current, tolerance)
 
     def force_limits(self, v: ArrayLike) -> tuple[NDArray[np.float64] | float, NDArray[np.float64] | float]:
         """(F at 0 A, F at max_current) [N] at deflection rate v: the feasible forces lie between."""
