@@ -78,13 +78,24 @@ def _flatten(value: Any, prefix: str = "") -> dict[str, Any]:
     return {prefix: list(value) if isinstance(value, tuple) else value}
 
 
+def _change(stored: Any, wanted: Any) -> str:
+    """"stored -> wanted", or for two lists the entries added (+) and removed (-)."""
+    if isinstance(stored, list) and isinstance(wanted, list) and stored and wanted:
+        added = [f"+{item}" for item in wanted if item not in stored]
+        removed = [f"-{item}" for item in stored if item not in wanted]
+        if (added or removed) and [item for item in stored if item in wanted] == [i for i in wanted if i in stored]:
+            return " ".join(added + removed)
+    return f"{stored!r} -> {wanted!r}"
+
+
 def config_differences(stored: Mapping[str, Any], wanted: Mapping[str, Any],
                        ignore: Iterable[str] = ()) -> list[str]:
-    """The fields (dotted paths) where ``wanted`` differs from ``stored``, as "field: stored -> wanted"."""
+    """The fields (dotted paths) where ``wanted`` differs from ``stored``, as "field: stored ->
+    wanted" (for lists of names, the names added and removed)."""
     a, b = _flatten(stored), _flatten(wanted)
     skip = tuple(ignore)
     keys = sorted(set(a) | set(b))
-    return [f"{key}: {a.get(key, '(absent)')!r} -> {b.get(key, '(absent)')!r}" for key in keys
+    return [f"{key}: {_change(a.get(key, '(absent)'), b.get(key, '(absent)'))}" for key in keys
             if not key.startswith(skip) and a.get(key, "(absent)") != b.get(key, "(absent)")]
 
 
