@@ -281,3 +281,26 @@ def test_a_killed_driver_leaves_none_of_the_ray_it_started() -> None:
     while any(Path(f"/proc/{pid}").exists() for pid in started) and time.monotonic() < deadline:
         time.sleep(0.2)
     assert [pid for pid in started if Path(f"/proc/{pid}").exists()] == []
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads the process table from /proc")
+def test_the_watchdog_also_kills_children_started_after_its_last_record() -> None:
+    """A process the recorded ones started after the watchdog's last poll (a worker the raylet
+    spawned just before the driver died) is found through its parent and killed too."""
+    from benchmarks.execution.watchdog import _stat, _with_late_children, descendants
+
+    parent = subprocess.Popen([sys.executable, "-c", "import subprocess, sys, time; "
+                               "subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)']); "
+                               "print(flush=True); time.sleep(60)"], stdout=subprocess.PIPE)
+    try:
+        parent.stdout.readline()  # the child has been started
+        record = {parent.pid: _stat(parent.pid)[1]}  # the watchdog's last record: the parent only
+        children = set(descendants(parent.pid))
+        assert len(children) == 1
+        assert set(_with_late_children(record)) == {parent.pid, *children}
+        assert _with_late_children({parent.pid: record[parent.pid] + 1}) == []  # a reused pid is not ours
+    finally:
+        for pid in descendants(parent.pid):
+            os.kill(pid, signal.SIGKILL)
+        parent.kill()
+        parent.wait()

@@ -5,7 +5,8 @@ of Ray's agents outlive their raylet otherwise).
 ``python -m benchmarks.execution.watchdog PID`` runs it (standard library only; Linux, /proc):
 it records PID's descendants every half second while PID lives and its stdin is open. When
 stdin closes it checks PID: alive means the driver shut Ray down itself (the watchdog just
-exits), dead means it did not, and the recorded processes still running are killed.
+exits), dead means it did not, and the recorded processes still running are killed, with the
+children they started since the last record.
 """
 
 from __future__ import annotations
@@ -65,14 +66,26 @@ def main(argv: list[str]) -> int:
         seen.update(descendants(driver))
     if _stat(driver) == start:
         return 0  # the driver lives: it shut Ray down itself
-    for pid, started in seen.items():
-        stat = _stat(pid)
-        if stat is not None and stat[1] == started and pid != os.getpid():
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except OSError:
-                pass
+    for pid in _with_late_children(seen):
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except OSError:
+            pass
     return 0
+
+
+def _with_late_children(seen: dict[int, int]) -> list[int]:
+    """The recorded processes still running (the same start time) and, to a fixed point, their
+    live descendants: a worker the raylet spawned after the last poll is still the raylet's."""
+    alive = {pid: started for pid, started in seen.items()
+             if (stat := _stat(pid)) is not None and stat[1] == started and pid != os.getpid()}
+    frontier = list(alive)
+    while frontier:
+        for pid, started in descendants(frontier.pop()).items():
+            if pid not in alive and pid != os.getpid():
+                alive[pid] = started
+                frontier.append(pid)
+    return list(alive)
 
 
 if __name__ == "__main__":
