@@ -8,8 +8,10 @@ sb3-contrib's for the same wall time, on one core each, one after the other. sb3
 SB3 ``VecEnv`` of the 12 roads (``SB3VecEnvAdapter``, observations normalised by ``VecNormalize``,
 as its docs recommend), each candidate on the next realisations of the roads; the project's ARS
 runs all 384 cars of an iteration in one vector-env call, every candidate on the same
-realisations. Reported: iterations and env steps done, env steps/s, and the held-out a_w of
-each result on the benchmark's held-out ISO B-D roads (3 seeds per case) beside tuned skyhook.
+realisations. Reported: iterations and env steps done (iterations x 32 candidates x 12 roads x
+1000 steps for both: sb3-contrib's own ``num_timesteps`` overcounts a VecEnv's steps by its
+number of envs), env steps/s, and the held-out a_w of each result on the benchmark's held-out
+ISO B-D roads (3 seeds per case) beside tuned skyhook.
 
     python -m benchmarks.train.ars.contrib [--out runs/ars-contrib]
 """
@@ -71,8 +73,7 @@ def train_contrib(minutes: float, out: Path, seed: int = 0) -> dict[str, float]:
     action = UnitActionMapping.of_space(env.get_attr("single_action_space", [0])[0])
     record = TrainingConfig(env_kwargs=env_kwargs)  # the agent's env options; its algorithm is ARS
     write_sb3_agent(out / "model.zip", out / "vecnormalize.pkl", out, record, names, action, algo="ars")
-    return {"iterations": float(model._n_updates), "env_steps": float(model.num_timesteps), "wall_s": wall,
-            "steps_per_s": model.num_timesteps / wall}
+    return {"iterations": float(model._n_updates), "wall_s": wall}
 
 
 def train_project(out: Path, seed: int = 0) -> dict[str, float]:
@@ -82,8 +83,21 @@ def train_project(out: Path, seed: int = 0) -> dict[str, float]:
     result = train(config)
     wall = time.perf_counter() - start
     write_agent(result, config, out)
-    return {"iterations": float(config.iterations), "env_steps": float(result.env_steps), "wall_s": wall,
-            "steps_per_s": result.env_steps / wall}
+    return {"iterations": float(config.iterations), "wall_s": wall}
+
+
+def _steps_per_iteration(config: ARSConfig) -> int:
+    """Env steps of one ARS iteration: every candidate (+/- each direction) one episode per road.
+    Counted so for both trainers: sb3-contrib's ``num_timesteps`` adds the number of envs at
+    every env's step of ``evaluate_policy`` and overcounts by that number (12 here)."""
+    return 2 * config.directions * config.roads_per_iteration * int(round(config.episode_duration / 0.005))
+
+
+def _with_steps(stats: dict[str, float]) -> dict[str, float]:
+    """``stats`` (iterations, wall time) with the env steps and env steps/s they make."""
+    steps = stats["iterations"] * _steps_per_iteration(_project_config())
+    return {"iterations": stats["iterations"], "wall_s": stats["wall_s"], "env_steps": steps,
+            "steps_per_s": steps / stats["wall_s"]}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -101,6 +115,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         else:
             stats = train_project(folder) if not wall else train_contrib(wall / 60.0, folder)
             write_atomic(done, json.dumps(stats, indent=2) + "\n")
+        stats = _with_steps(stats)
         wall = wall or stats["wall_s"]
         scores = evaluate_agent(folder, ("skyhook",), n_seeds=3, cases=HELD_OUT_SUITE)
         a_w, skyhook = np.array(scores[AGENT]["a_w_all"]), np.array(scores["skyhook"]["a_w_all"])
