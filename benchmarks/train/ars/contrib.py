@@ -13,7 +13,7 @@ realisations. Reported: iterations and env steps done (iterations x 32 candidate
 number of envs), env steps/s, and the held-out a_w of each result on the benchmark's held-out
 ISO B-D roads (3 seeds per case) beside tuned skyhook.
 
-    python -m benchmarks.train.ars.contrib [--out runs/ars-contrib]
+    python -m benchmarks.train.ars.contrib [--seeds 0,1,2,3,4] [--out runs/ars-contrib]
 """
 
 from __future__ import annotations
@@ -23,10 +23,11 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from benchmarks.cli import Parser, check_output_folder
+from benchmarks.cli import Parser, check_output_folder, seed_list
 from benchmarks.reporting import RUNS, display_path, markdown_table, write_atomic
 from benchmarks.train.ars.cli import build_parser, config_from_args, write_agent
 from benchmarks.train.ars.search import ARSConfig, train
@@ -100,32 +101,61 @@ def _with_steps(stats: dict[str, float]) -> dict[str, float]:
             "steps_per_s": steps / stats["wall_s"]}
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = Parser(prog="python -m benchmarks.train.ars.contrib", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", type=Path, default=RUNS / "ars-contrib", help="output folder (untracked)")
-    args = parser.parse_args(argv)
-    check_output_folder(args.out)
-    runs = {"project ARS (numpy, common roads)": args.out / "project", "sb3-contrib ARS": args.out / "sb3_contrib"}
-    rows, numbers = [], {}
+TRAINERS = {"project ARS (numpy, common roads)": "project", "sb3-contrib ARS": "sb3_contrib"}
+
+
+def compare_seed(out: Path, seed: int) -> dict[str, dict[str, Any]]:
+    """Both trainers on run seed ``seed`` (the project's first, sb3-contrib's for its wall time)
+    into ``out``, scored on the held-out roads; a trainer already finished there is kept."""
+    numbers: dict[str, dict[str, Any]] = {}
     wall = 0.0
-    for name, folder in runs.items():
+    for name, sub in TRAINERS.items():
+        folder = out / sub
         done = folder / "stats.json"
         if done.is_file():  # a finished trainer of an interrupted comparison is kept
             stats = json.loads(done.read_text())
         else:
-            stats = train_project(folder) if not wall else train_contrib(wall / 60.0, folder)
+            stats = train_project(folder, seed) if not wall else train_contrib(wall / 60.0, folder, seed)
             write_atomic(done, json.dumps(stats, indent=2) + "\n")
-        stats = _with_steps(stats)
         wall = wall or stats["wall_s"]
         scores = evaluate_agent(folder, ("skyhook",), n_seeds=3, cases=HELD_OUT_SUITE)
         a_w, skyhook = np.array(scores[AGENT]["a_w_all"]), np.array(scores["skyhook"]["a_w_all"])
-        numbers[name] = {**stats, "a_w": float(a_w.mean()), "skyhook_a_w": float(skyhook.mean())}
-        rows.append([name, f"{stats['iterations']:.0f}", f"{stats['env_steps']:,.0f}", f"{stats['steps_per_s']:,.0f}",
-                     f"{a_w.mean():.4f}", f"{a_w.mean() / skyhook.mean():.3f}"])
-        print(f"{name}: {rows[-1][1:]}", file=sys.stderr)
+        numbers[name] = {**_with_steps(stats), "a_w": float(a_w.mean()), "skyhook_a_w": float(skyhook.mean()),
+                         "a_w_all": a_w.tolist()}
+        print(f"seed {seed}, {name}: a_w {a_w.mean():.4f}", file=sys.stderr)
+    return numbers
+
+
+def _summary(per_seed: dict[int, dict[str, dict[str, Any]]]) -> str:
+    """The mean over the seeds of each trainer and the paired difference (project minus contrib)."""
+    from scipy import stats
+
+    project, contrib = (np.array([per_seed[s][name]["a_w"] for s in per_seed]) for name in TRAINERS)
+    difference = project - contrib
+    if difference.size < 2:
+        return ""
+    half = float(stats.t.ppf(0.975, difference.size - 1) * difference.std(ddof=1) / np.sqrt(difference.size))
+    return (f"\nOver the {difference.size} run seeds: project {project.mean():.4f}, sb3-contrib {contrib.mean():.4f} "
+            f"m/s^2; project minus sb3-contrib {difference.mean():+.4f} (95 % half-width across the seeds "
+            f"{half:.4f}).\n")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = Parser(prog="python -m benchmarks.train.ars.contrib", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, default=RUNS / "ars-contrib", help="output folder (untracked)")
+    parser.add_argument("--seeds", type=seed_list, default=(0,),
+                        help="run seeds (default 0; seed S beyond a single one goes to OUT/seed-S/)")
+    args = parser.parse_args(argv)
+    check_output_folder(args.out)
+    single = len(args.seeds) == 1
+    per_seed = {seed: compare_seed(args.out if single else args.out / f"seed-{seed}", seed) for seed in args.seeds}
+    rows = [[f"{name}" + ("" if single else f", seed {seed}"), f"{r['iterations']:.0f}", f"{r['env_steps']:,.0f}",
+             f"{r['steps_per_s']:,.0f}", f"{r['a_w']:.4f}", f"{r['a_w'] / r['skyhook_a_w']:.3f}"]
+            for seed, numbers in per_seed.items() for name, r in numbers.items()]
     table = markdown_table(["trainer", "iterations", "env steps", "env steps/s", "held-out a_w", "x skyhook"], rows)
+    table += _summary(per_seed)
     write_atomic(args.out / "comparison.md", table + "\n")
-    write_atomic(args.out / "comparison.json", json.dumps(numbers, indent=2) + "\n")
+    write_atomic(args.out / "comparison.json", json.dumps({str(s): n for s, n in per_seed.items()}, indent=2) + "\n")
     print(table)
     print(f"written to {display_path(args.out)}/")
     return 0
