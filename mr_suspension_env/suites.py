@@ -25,7 +25,8 @@ import numpy as np
 from .roads import ISO8608, Bump, Chirp, Road
 
 __all__ = ["RoadCase", "ROAD_SUITE", "ROAD_CASES", "QUICK_SUITE", "HELD_OUT_SUITE", "HELD_OUT_CLASS_C",
-           "TUNING_ROADS", "TRAINING_CLASSES", "TRAINING_SPEED_RANGE", "training_roads", "suite_index"]
+           "TUNING_ROADS", "TRAINING_CLASSES", "TRAINING_SPEED_RANGE", "check_speed_range", "training_roads",
+           "suite_index"]
 
 
 @dataclass(frozen=True)
@@ -91,6 +92,16 @@ def suite_index(name: str) -> int:
     raise KeyError(f"unknown road {name!r}; choose from {list(ROAD_CASES)}")
 
 
+def check_speed_range(speeds: Sequence[float]) -> tuple[float, float]:
+    """``speeds`` as (lo, hi) [m/s] with 0 < lo <= hi finite, else ValueError."""
+    if len(speeds) != 2:
+        raise ValueError(f"speeds must be (lo, hi) [m/s], got {speeds!r}")
+    lo, hi = (float(s) for s in speeds)
+    if not (0.0 < lo <= hi and math.isfinite(hi)):
+        raise ValueError(f"speeds must be (lo, hi) with 0 < lo <= hi [m/s], got {speeds!r}")
+    return lo, hi
+
+
 def training_roads(num_envs: int, classes: Sequence[str] = TRAINING_CLASSES,
                    speeds: tuple[float, float] = TRAINING_SPEED_RANGE) -> list[ISO8608]:
     """One ISO 8608 road per car, covering ``classes`` x ``speeds``.
@@ -104,9 +115,7 @@ def training_roads(num_envs: int, classes: Sequence[str] = TRAINING_CLASSES,
         raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
     if not classes:
         raise ValueError("classes must name at least one ISO 8608 class")
-    lo, hi = (float(s) for s in speeds)
-    if not (0.0 < lo <= hi and math.isfinite(hi)):
-        raise ValueError(f"speeds must be (lo, hi) with 0 < lo <= hi, got {speeds!r}")
+    lo, hi = check_speed_range(speeds)
     slots = math.ceil(num_envs / len(classes))
     roads = []
     for i in range(int(num_envs)):

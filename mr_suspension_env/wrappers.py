@@ -16,15 +16,14 @@ an agent the [-1, 1] box the native trainers act in.
 from __future__ import annotations
 
 import copy
-import math
 from collections.abc import Sequence
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
 
-from .roads import ISO8608, ISO8608_CLASS_GD, Road, make_road
-from .suites import TRAINING_CLASSES, TRAINING_SPEED_RANGE
+from .roads import ISO8608, Road, make_road
+from .suites import TRAINING_CLASSES, TRAINING_SPEED_RANGE, check_speed_range
 from .validation import check_nonnegative
 
 __all__ = ["CommonRoadTwin", "TrainingRoads"]
@@ -97,14 +96,13 @@ class TrainingRoads(gym.Wrapper):
     def __init__(self, env: gym.Env, classes: Sequence[str] = TRAINING_CLASSES,
                  speeds: Sequence[float] = TRAINING_SPEED_RANGE) -> None:
         super().__init__(env)
-        if isinstance(classes, str) or not classes or any(c not in ISO8608_CLASS_GD for c in classes):
-            raise ValueError(f"classes must be a list of ISO 8608 classes from {list(ISO8608_CLASS_GD)}, got {classes!r}")
-        if len(speeds) != 2:
-            raise ValueError(f"speeds must be (lo, hi) [m/s], got {speeds!r}")
-        lo, hi = (float(s) for s in speeds)
-        if not (0.0 < lo <= hi and math.isfinite(hi)):
-            raise ValueError(f"speeds must be (lo, hi) with 0 < lo <= hi [m/s], got {speeds!r}")
-        self.classes, self.speeds = tuple(classes), (lo, hi)
+        if isinstance(classes, str) or not classes:
+            raise ValueError(f"classes must be a list of ISO 8608 classes (e.g. ['B', 'C', 'D']), got {classes!r}")
+        try:
+            self.classes = tuple(ISO8608(c).road_class for c in classes)
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"classes: {error}") from None
+        self.speeds = check_speed_range(speeds)
         #: The road of the current episode (None before the first reset).
         self.road: Road | None = None
         self._rng = np.random.default_rng()

@@ -18,18 +18,7 @@ from mr_suspension_env.env import INFO_SIGNALS, NON_FINITE_REWARD, REWARD_TERM_K
 from mr_suspension_env.render import FRAME_SHAPE
 from mr_suspension_env.simulation import DEFAULT_OBSERVATION, OBSERVABLE_SIGNALS
 
-
-def rollout(env: gym.Env, actions: np.ndarray, seed: int) -> tuple[np.ndarray, np.ndarray, list[dict]]:
-    obs, _ = env.reset(seed=seed)
-    observations, rewards, infos = [obs], [], []
-    for action in actions:
-        obs, reward, terminated, truncated, info = env.step(action)
-        observations.append(obs)
-        rewards.append(reward)
-        infos.append(info)
-        if terminated or truncated:
-            break
-    return np.array(observations), np.array(rewards), infos
+from env_helpers import rollout
 
 
 def test_make_without_prior_import_in_a_fresh_interpreter() -> None:

@@ -13,23 +13,16 @@ from mr_suspension_env.env import MRQuarterCarEnv
 from mr_suspension_env.roads import ISO8608
 from mr_suspension_env.wrappers import CommonRoadTwin, TrainingRoads
 
+from env_helpers import rollout
+
 OPTIONS = {"action": "force", "duration": 0.25, "road": "iso-D-108"}
 
 
 def run(env: gym.Env, actions: np.ndarray, seeds: list[int | None]) -> tuple[list, list, list]:
-    """Observations, rewards and infos over one episode per entry of ``seeds``."""
-    observations, rewards, infos = [], [], []
-    for seed in seeds:
-        obs, _ = env.reset(seed=seed)
-        observations.append(obs)
-        for action in actions:
-            obs, reward, terminated, truncated, info = env.step(action)
-            observations.append(obs)
-            rewards.append(reward)
-            infos.append(info)
-            if terminated or truncated:
-                break
-    return observations, rewards, infos
+    """Observations, rewards and infos over one episode per entry of ``seeds``, concatenated."""
+    episodes = [rollout(env, actions, seed) for seed in seeds]
+    return ([obs for e in episodes for obs in e[0]], [float(r) for e in episodes for r in e[1]],
+            [info for e in episodes for info in e[2]])
 
 
 def test_the_twin_reward_is_a_zero_amp_car_on_the_same_road_whatever_the_action():

@@ -19,7 +19,7 @@ from benchmarks.scores import iqm_interval, normalised_scores
 from benchmarks.train.held_out import AGENT, evaluate_agent
 from mr_suspension_env.suites import HELD_OUT_SUITE
 
-__all__ = ["BENCHMARK_RESULTS", "LIMIT_ROW", "SAME_REALISATION", "benchmark_limit", "seed_table"]
+__all__ = ["BENCHMARK_RESULTS", "LIMIT_ROW", "SAME_REALISATION", "benchmark_limit", "ci95_half_width", "seed_table"]
 
 #: The benchmark's committed results (``mr-compare-policies --update-reference``): their
 #: ``limit-wk`` row, the offline a_w optimum of each realisation, is the seed table's limit.
@@ -57,6 +57,14 @@ def benchmark_limit(cases: Sequence[str], n_seeds: int, skyhook_a_w: Sequence[fl
             "a_w_all": limit["body_acc_wk_rms"].ravel().tolist()}, ""
 
 
+def ci95_half_width(values: NDArray[np.float64]) -> float:
+    """The 95 % confidence half-width of the mean of ``values`` (Student t); NaN for fewer than two."""
+    values = np.asarray(values, dtype=np.float64)
+    if len(values) < 2:
+        return float("nan")
+    return float(stats.t.ppf(0.975, len(values) - 1) * values.std(ddof=1) / np.sqrt(len(values)))
+
+
 def seed_table(folders: Mapping[int, Path], n_seeds: int = 5, results: Path = BENCHMARK_RESULTS,
                rival: Path | None = None) -> tuple[str, dict[str, Any]]:
     """Held-out a_w and DLC of each run (folder per seed) on ``HELD_OUT_SUITE`` (benchmark seeds,
@@ -68,11 +76,6 @@ def seed_table(folders: Mapping[int, Path], n_seeds: int = 5, results: Path = BE
     passive, 100 limit, per realisation) as an IQM over runs and realisations with its stratified
     bootstrap interval (``benchmarks.scores``). ``rival``: another agent's ``SEEDS.json`` on the same
     realisations, compared with these runs by the paired difference of the runs' means."""
-    def half_width(values: NDArray[np.float64]) -> float:
-        if len(values) < 2:
-            return float("nan")
-        return float(stats.t.ppf(0.975, len(values) - 1) * values.std(ddof=1) / np.sqrt(len(values)))
-
     references: dict[str, dict[str, Any]] = {}
     runs: dict[int, dict[str, Any]] = {}
     for seed, folder in folders.items():
@@ -88,9 +91,9 @@ def seed_table(folders: Mapping[int, Path], n_seeds: int = 5, results: Path = BE
         references[LIMIT_ROW] = limit
     a_w = np.array([r["a_w_mean"] for r in runs.values()])
     paired = np.mean([r["a_w_all"] for r in runs.values()], axis=0) - np.asarray(references["skyhook"]["a_w_all"])
-    summary = {"a_w_mean": float(a_w.mean()), "a_w_ci95_half_width_across_runs": half_width(a_w),
+    summary = {"a_w_mean": float(a_w.mean()), "a_w_ci95_half_width_across_runs": ci95_half_width(a_w),
                "margin_to_skyhook": -float(paired.mean()),
-               "paired_ci95_half_width_across_roads": half_width(paired),
+               "paired_ci95_half_width_across_roads": ci95_half_width(paired),
                "dlc_max": max(r["dlc_mean"] for r in runs.values()), "dlc_passive": references["passive-0A"]["dlc_mean"],
                "n_seeds_per_case": n_seeds, "cases": list(HELD_OUT_SUITE)}
     if limit is not None:
@@ -124,13 +127,13 @@ def seed_table(folders: Mapping[int, Path], n_seeds: int = 5, results: Path = BE
     else:
         note += f"\nNo limit row: {no_limit}.\n"
     if rival is not None:
-        note += _rival_note(rival, runs, references, summary, half_width)
+        note += _rival_note(rival, runs, references, summary)
     return markdown_table(["policy", "a_w", "DLC"], rows) + note, {"runs": {str(s): r for s, r in runs.items()},
                                                                    "references": references, "summary": summary}
 
 
 def _rival_note(rival: Path, runs: Mapping[int, Mapping[str, Any]], references: Mapping[str, Mapping[str, Any]],
-                summary: dict[str, Any], half_width: Any) -> str:
+                summary: dict[str, Any]) -> str:
     """The paired comparison with another agent's seed table (its runs' mean a_w per realisation)."""
     if not rival.is_file():
         return f"\nNo comparison with {display_path(rival)}: no such file.\n"
@@ -145,7 +148,7 @@ def _rival_note(rival: Path, runs: Mapping[int, Mapping[str, Any]], references: 
     paired = ours - theirs
     name = rival.parent.name
     summary["rival"] = {"agent": name, "a_w_mean": float(theirs.mean()), "margin": -float(paired.mean()),
-                        "paired_ci95_half_width_across_roads": half_width(paired)}
+                        "paired_ci95_half_width_across_roads": ci95_half_width(paired)}
     return (f"\n`{name}` (its {len(other['runs'])} runs, the same realisations) averages {theirs.mean():.4f} m/s^2; "
             f"it minus these runs' mean: {-paired.mean():+.4f} m/s^2, paired over the {paired.size} realisations: "
-            f"± {half_width(paired):.4f}.\n")
+            f"± {summary['rival']['paired_ci95_half_width_across_roads']:.4f}.\n")

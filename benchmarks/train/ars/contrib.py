@@ -32,6 +32,8 @@ from benchmarks.reporting import RUNS, display_path, markdown_table, write_atomi
 from benchmarks.train.ars.cli import build_parser, config_from_args, write_agent
 from benchmarks.train.ars.search import ARSConfig, train
 from benchmarks.train.held_out import AGENT, evaluate_agent
+from benchmarks.train.seed_table import ci95_half_width
+from mr_suspension_env.simulation import SuspensionTask
 from mr_suspension_env.suites import HELD_OUT_SUITE, training_roads
 
 __all__ = ["train_contrib", "main"]
@@ -62,7 +64,7 @@ def train_contrib(minutes: float, out: Path, seed: int = 0) -> dict[str, float]:
                 n_eval_episodes=config.roads_per_iteration, seed=seed, device="cpu")
     # sb3-contrib's ARS ignores a callback's stop: learn one iteration (every candidate once on
     # the roads) at a time until the wall time is spent
-    iteration = model.pop_size * config.roads_per_iteration * int(round(config.episode_duration / 0.005))
+    iteration = _steps_per_iteration(config)
     start = time.perf_counter()
     while time.perf_counter() - start < 60.0 * minutes:
         model.learn(total_timesteps=iteration, reset_num_timesteps=False)
@@ -91,7 +93,8 @@ def _steps_per_iteration(config: ARSConfig) -> int:
     """Env steps of one ARS iteration: every candidate (+/- each direction) one episode per road.
     Counted so for both trainers: sb3-contrib's ``num_timesteps`` adds the number of envs at
     every env's step of ``evaluate_policy`` and overcounts by that number (12 here)."""
-    return 2 * config.directions * config.roads_per_iteration * int(round(config.episode_duration / 0.005))
+    control_dt = config.env_kwargs.get("control_dt", SuspensionTask.control_dt)  # [s]
+    return 2 * config.directions * config.roads_per_iteration * int(round(config.episode_duration / control_dt))
 
 
 def _with_steps(stats: dict[str, float]) -> dict[str, float]:
@@ -128,13 +131,11 @@ def compare_seed(out: Path, seed: int) -> dict[str, dict[str, Any]]:
 
 def _summary(per_seed: dict[int, dict[str, dict[str, Any]]]) -> str:
     """The mean over the seeds of each trainer and the paired difference (project minus contrib)."""
-    from scipy import stats
-
     project, contrib = (np.array([per_seed[s][name]["a_w"] for s in per_seed]) for name in TRAINERS)
     difference = project - contrib
     if difference.size < 2:
         return ""
-    half = float(stats.t.ppf(0.975, difference.size - 1) * difference.std(ddof=1) / np.sqrt(difference.size))
+    half = ci95_half_width(difference)
     return (f"\nOver the {difference.size} run seeds: project {project.mean():.4f}, sb3-contrib {contrib.mean():.4f} "
             f"m/s^2; project minus sb3-contrib {difference.mean():+.4f} (95 % half-width across the seeds "
             f"{half:.4f}).\n")

@@ -13,7 +13,6 @@ drives the same roads, as does an ARS run of that seed).
 
 from __future__ import annotations
 
-import json
 import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -24,6 +23,7 @@ import numpy as np
 from benchmarks.cli import Parser, UsageError, guarded
 from benchmarks.reporting import RUNS, display_path, markdown_table, write_atomic
 from benchmarks.train.run_folder import RUN_RECORD, config_differences
+from controllers.agents.folder import read_json_object
 
 __all__ = ["Curve", "read_run", "read_ars", "ablation_table", "plot_curves", "main"]
 
@@ -32,21 +32,17 @@ _NAMING = ("seed", "total_steps", "eval_freq", "checkpoint_freq")
 Curve = dict[str, Any]
 
 
-def _record(path: Path) -> dict[str, Any]:
+def _record(path: Path, keys: Sequence[str]) -> dict[str, Any]:
+    """The run record ``path``, holding ``keys`` (``read_json_object``'s checks: a malformed file
+    is one line naming it)."""
     if not path.is_file():
         raise UsageError(f"{path} not found: give a finished run's folder")
-    try:
-        record = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise UsageError(f"{path} is not a run record ({error})") from None
-    if not isinstance(record, dict):
-        raise UsageError(f"{path} is not a run record (no object)")
-    return record
+    return read_json_object(path, keys)
 
 
 def read_run(label: str, folder: Path) -> Curve:
     """The curve of an ``mr-train-agent`` run: env steps, mean held-out a_w, config, wall time."""
-    record = _record(folder / RUN_RECORD)
+    record = _record(folder / RUN_RECORD, ("config", "evaluations", "wall_time_s", "steps_per_s"))
     evaluations = record.get("evaluations") or {}
     a_w = evaluations.get("a_w")
     if not a_w:
@@ -59,8 +55,8 @@ def read_run(label: str, folder: Path) -> Curve:
 
 def read_ars(folder: Path) -> Curve:
     """The curve of a shipped ARS agent (its ``training.json``)."""
-    record = _record(folder / "training.json")
-    curve = record.get("curve")
+    record = _record(folder / "training.json", ("curve", "wall_time_s", "env_steps_per_s"))
+    curve = record["curve"]
     if not isinstance(curve, Mapping) or "a_w" not in curve:
         raise UsageError(f"{folder / 'training.json'} holds no ARS learning curve")
     return {"label": f"{folder.name} (ARS)", "steps": [int(s) for s in curve["env_steps"]],

@@ -129,19 +129,20 @@ def read_zoo_config(run: Path, name: str = "config.yml") -> dict[str, Any]:
     return loaded
 
 
-def import_run(run: Path, out: Path, preset: str, *, overwrite: bool = False) -> Path:
+def import_run(run: Path, out: Path, preset: str, *, overwrite: bool = False) -> int:
     """Write rl_zoo3 run ``run`` (of preset ``preset``'s file) as an agent folder ``out`` that
     the benchmark and the seed table read: its final model, its VecNormalize statistics and the
-    meta file of the preset's env options. UsageError if the run was not trained with the
-    preset's env options and wrappers."""
+    meta file of the preset's env options; returns the run's seed. UsageError if the run was not
+    trained with the preset's env options and wrappers."""
     import gymnasium as gym
 
     from benchmarks.train.sb3.run import write_agent
     from controllers.agents.action import UnitActionMapping
-    from controllers.agents.folder import AGENT_FILES, META_FILE
+    from controllers.agents.folder import AGENT_FILES
 
     saved = read_zoo_config(run)
-    expected = zoo_hyperparameters(preset_config(preset))
+    config = preset_config(preset)
+    expected = zoo_hyperparameters(config)
     for key in ("env_kwargs", "env_wrapper"):
         if saved.get(key) != expected[key]:
             raise UsageError(f"{run} was not trained with agents/{preset}/{ZOO_FILE}: its {key} is {saved.get(key)!r}, "
@@ -154,19 +155,17 @@ def import_run(run: Path, out: Path, preset: str, *, overwrite: bool = False) ->
     seed = read_zoo_config(run, "args.yml").get("seed")
     if isinstance(seed, bool) or not isinstance(seed, int):
         raise UsageError(f"{run / ENV_ID / 'args.yml'} names no integer seed (got {seed!r})")
-    written = [out / name for name in (*AGENT_FILES.values(), META_FILE, *HELD_OUT_FILES)]
+    written = [out / name for name in (*AGENT_FILES.values(), *HELD_OUT_FILES)]
     if any(path.exists() for path in written):
         if not overwrite:
             raise UsageError(f"{out} holds an agent already: pass --overwrite to replace it, or choose another --out")
         for path in written:
             path.unlink(missing_ok=True)
     out.mkdir(parents=True, exist_ok=True)
-    config = preset_config(preset)
-    config = dataclasses.replace(config, seed=seed)
     env = gym.make(ENV_ID, **expected["env_kwargs"])
-    write_agent(model, statistics, out, config, env.unwrapped.task.observation_names,
+    write_agent(model, statistics, out, dataclasses.replace(config, seed=seed), env.unwrapped.task.observation_names,
                 UnitActionMapping.of_env(env), algo="ppo")
-    return out
+    return seed
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -206,8 +205,7 @@ def _import(args: Any) -> int:
 
     run = args.import_run
     out = args.out or RUNS / "zoo-agents" / run.name
-    import_run(run, out, args.preset, overwrite=args.overwrite)
-    seed = read_zoo_config(run, "args.yml")["seed"]
+    seed = import_run(run, out, args.preset, overwrite=args.overwrite)
     shipped = REPOSITORY / "agents" / args.preset / "SEEDS.json"
     table, numbers = seed_table({seed: out}, n_seeds=args.held_out_seeds, rival=shipped if shipped.is_file() else None)
     text = (f"# rl_zoo3 run {display_path(run)} of agents/{args.preset}/{ZOO_FILE}\n\n"
