@@ -223,9 +223,14 @@ def _keep_idle(active: NDArray[np.bool_], wk: NDArray[np.float64], totals: NDArr
     width = hi - lo if idle else 0
     kept_wk = np.empty((wk.shape[0], width))
     kept_totals = np.empty((totals.shape[0], width))
-    if idle:
-        kept_wk[:] = wk[:, lo:hi]
-        kept_totals[:] = totals[:, lo:hi]
+    # element loops, not slice assignments: numba compiles a slice assignment's shape-mismatch
+    # error path (string formatting), seconds of every cold start
+    for q in range(wk.shape[0]):
+        for j in range(width):
+            kept_wk[q, j] = wk[q, lo + j]
+    for q in range(totals.shape[0]):
+        for j in range(width):
+            kept_totals[q, j] = totals[q, lo + j]
     return idle, kept_wk, kept_totals
 
 
@@ -236,8 +241,10 @@ def _restore_idle(active: NDArray[np.bool_], wk: NDArray[np.float64],
     """Put back the Wk states and totals of the idle cars (from ``_keep_idle``)."""
     for j in range(kept_wk.shape[1]):
         if not active[lo + j]:
-            wk[:, lo + j] = kept_wk[:, j]
-            totals[:, lo + j] = kept_totals[:, j]
+            for q in range(wk.shape[0]):
+                wk[q, lo + j] = kept_wk[q, j]
+            for q in range(totals.shape[0]):
+                totals[q, lo + j] = kept_totals[q, j]
 
 
 @njit(cache=True, nogil=True, fastmath={"contract"}, error_model="numpy")

@@ -294,6 +294,18 @@ def test_a_killed_driver_leaves_none_of_the_ray_it_started() -> None:
     assert survivors == {}
 
 
+def _once_it_runs(pids: set[int], executable: Path, timeout: float = 20.0) -> int:
+    """The one of ``pids`` that runs ``executable``, waited for: a child that bash has forked
+    still runs bash until its exec."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for pid in pids:
+            if Path(f"/proc/{pid}/exe").resolve() == executable:
+                return pid
+        time.sleep(0.05)
+    raise AssertionError(f"none of {sorted(pids)} ran {executable} within {timeout} s")
+
+
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads the process table from /proc")
 def test_the_watchdog_adopts_the_orphans_started_after_its_last_record() -> None:
     """Ray's raylet dies with the driver, so a process it started after the watchdog's last
@@ -305,7 +317,7 @@ def test_the_watchdog_adopts_the_orphans_started_after_its_last_record() -> None
                                "sleep 60 >/dev/null 2>&1 & jobs -p"], capture_output=True, text=True, timeout=30)
     orphans = {int(pid) for pid in launcher.stdout.split()}
     try:
-        python = next(pid for pid in orphans if Path(f"/proc/{pid}/exe").resolve() == Path(sys.executable).resolve())
+        python = _once_it_runs(orphans, Path(sys.executable).resolve())
         reaper = _stat(python)[0]
         assert set(_orphans_since(since, os.readlink(f"/proc/{python}/exe"), reaper)) >= {python}
         assert set(_orphans_since(since, os.readlink(f"/proc/{python}/exe"), reaper)) & (orphans - {python}) == set()

@@ -485,7 +485,8 @@ def advance_vehicles(plant: VehiclePlant, cars: VehicleCars, streams: VehicleStr
     for q in range(1 + N_COSTS):
         for i in range(np.uint64(lo), np.uint64(hi)):
             returns[q, i] = 0.0
-    _stage(plant, state, command, window, 0, k1, corner_out, lo, hi)
+    # np.int64 / np.bool_ arguments, not literals: numba compiles a callee once per literal value
+    _stage(plant, state, command, window, np.int64(0), k1, corner_out, lo, hi)
     for sub in range(n_sub):
         for j in range(n_state):
             for i in range(np.uint64(lo), np.uint64(hi)):
@@ -531,7 +532,7 @@ def advance_vehicles(plant: VehiclePlant, cars: VehicleCars, streams: VehicleStr
         period[i] = done if on else period[i]
         ended += (flags[0, i] | flags[1, i]) if on else False
     # the last stage was at the new state and road: the signals of the active vehicles
-    _write_signals(plant, cars, streams, k1, window[2 * n_sub], active, True, lo, hi)
+    _write_signals(plant, cars, streams, k1, window[2 * n_sub], active, np.bool_(True), lo, hi)
     observe(plant, cars, streams.noise_key, cars.active, lo, hi)
     return ended
 
@@ -541,15 +542,17 @@ def store_signals(plant: VehiclePlant, cars: VehicleCars, streams: VehicleStream
                   hi: int) -> None:
     """Every signal row of vehicles lo..hi at their present state and road (after a reset)."""
     table = streams.road_table
-    now = streams.road_window[:1]  # the road now, in the window's first row
+    # the road now, in the window's first row (the whole window and its row passed as
+    # advance_vehicles passes them: the same compiled _stage and _write_signals serve both)
+    window = streams.road_window
     for c in range(plant.corner_x.size):
         for i in range(np.uint64(lo), np.uint64(hi)):
             row = 2 * cars.period[i] * plant.substeps
-            now[0, 0, c, i] = table[row, 0, c, i]
-            now[0, 1, c, i] = table[row, 1, c, i]
+            window[0, 0, c, i] = table[row, 0, c, i]
+            window[0, 1, c, i] = table[row, 1, c, i]
     derivative = streams.stages[0]
-    _stage(plant, cars.state, cars.command, now, 0, derivative, streams.corner_out, lo, hi)
-    _write_signals(plant, cars, streams, derivative, now[0], cars.active, False, lo, hi)
+    _stage(plant, cars.state, cars.command, window, np.int64(0), derivative, streams.corner_out, lo, hi)
+    _write_signals(plant, cars, streams, derivative, window[0], cars.active, np.bool_(False), lo, hi)
 
 
 @njit(cache=True, fastmath={"contract"}, error_model="numpy")
