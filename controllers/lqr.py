@@ -17,7 +17,7 @@ from mr_suspension_env.params import QuarterCarParams
 
 from .base import Controller, check_gain
 
-__all__ = ["ClippedLQRController", "LQRDesign", "lqr_design", "DEFAULT_LQR_WEIGHTS", "LQR_STATE_NAMES"]
+__all__ = ["ClippedLQRController", "LQRDesign", "lqr_design", "solve_lq", "DEFAULT_LQR_WEIGHTS", "LQR_STATE_NAMES"]
 
 #: The LQR state x, as observation signal names: (z_s - z_u, z_s', z_u - z_r, z_u').
 LQR_STATE_NAMES = ("deflection", "body_vel", "tire_deflection", "wheel_vel")
@@ -109,11 +109,18 @@ def lqr_design(params: QuarterCarParams, damper: Damper,
     N = w["body_acc"] * C.T @ D
     if R[0, 0] <= 0.0:
         raise ValueError("the LQR needs weights['body_acc'] > 0 or weights['force'] > 0 (R must be > 0)")
-    P = scipy.linalg.solve_continuous_are(A, B, Q, R, s=N)
-    K = np.linalg.solve(R, B.T @ P + N.T)
+    P, K = solve_lq(A, B, Q, R, N)
     c0 = float(damper.dforce_dv(0.0, 0.0))
     eig = np.linalg.eigvals(A - B @ K)
     return LQRDesign(A=A, B=B, Q=Q, R=R, N=N, K=K, P=P, c0=c0, closed_loop_eigenvalues=eig)
+
+
+def solve_lq(A: NDArray[np.float64], B: NDArray[np.float64], Q: NDArray[np.float64], R: NDArray[np.float64],
+             N: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """P and K of the infinite-horizon LQR of x' = A x + B u with cost x^T Q x + u^T R u
+    + 2 x^T N u: ``scipy.linalg.solve_continuous_are(A, B, Q, R, s=N)``, K = R^-1 (B^T P + N^T)."""
+    P = scipy.linalg.solve_continuous_are(A, B, Q, R, s=N)
+    return P, np.linalg.solve(R, B.T @ P + N.T)
 
 
 class ClippedLQRController(Controller):

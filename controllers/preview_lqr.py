@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 from .base import check_gain
 from .lqr import LQR_STATE_NAMES, ClippedLQRController, LQRDesign
 
-__all__ = ["PreviewLQRController", "preview_gains"]
+__all__ = ["PreviewLQRController", "preview_gains", "preview_kernel", "trapezoid_weights"]
 
 
 def preview_gains(design: LQRDesign, road_input: NDArray[np.float64],
@@ -31,17 +31,38 @@ def preview_gains(design: LQRDesign, road_input: NDArray[np.float64],
     step = float(offsets[1] - offsets[0])
     if offsets[0] != 0.0 or not np.allclose(np.diff(offsets), step, rtol=1e-9, atol=0.0):
         raise ValueError(f"offsets must start at 0 and be equally spaced, got {offsets!r}")
-    a_closed = design.A - design.B @ design.K
-    advance = scipy.linalg.expm(a_closed.T * step)     # exp(A_c^T tau) one spacing further
-    r_inv_bt = np.linalg.solve(design.R, design.B.T)[0]
-    costate = design.P @ road_input
-    kernel = np.empty(offsets.size)
+    kernel = preview_kernel(design.A - design.B @ design.K, design.B, design.R, design.P,
+                            np.asarray(road_input, dtype=np.float64)[:, None], offsets)[:, 0, 0]
+    return kernel * trapezoid_weights(offsets)
+
+
+def preview_kernel(a_closed: NDArray[np.float64], b: NDArray[np.float64], r: NDArray[np.float64],
+                   p: NDArray[np.float64], road_input: NDArray[np.float64],
+                   offsets: NDArray[np.float64]) -> NDArray[np.float64]:
+    """G(tau) = R^-1 B^T exp(A_c^T tau) P E at each of the increasing ``offsets`` tau >= 0 [s]:
+    (offsets, inputs, disturbances), the integrand of the LQ-optimal feedforward
+    u_ff(t) = -integral G(tau) w(t + tau) dtau for a disturbance w known ahead."""
+    offsets = np.asarray(offsets, dtype=np.float64)
+    if offsets.size and (offsets[0] < 0.0 or np.any(np.diff(offsets) < 0.0)):
+        raise ValueError(f"offsets must be increasing and >= 0, got {offsets!r}")
+    r_inv_bt = np.linalg.solve(r, b.T)
+    costate = scipy.linalg.expm(a_closed.T * offsets[0]) @ p @ road_input if offsets.size else p @ road_input
+    kernel = np.empty((offsets.size, b.shape[1], road_input.shape[1]))
     for j in range(offsets.size):
+        if j:
+            costate = scipy.linalg.expm(a_closed.T * (offsets[j] - offsets[j - 1])) @ costate
         kernel[j] = r_inv_bt @ costate
-        costate = advance @ costate
-    weights = np.full(offsets.size, step)
-    weights[[0, -1]] = 0.5 * step
-    return kernel * weights
+    return kernel
+
+
+def trapezoid_weights(offsets: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Weights of the trapezoid rule on the increasing nodes ``offsets`` (zeros for one node)."""
+    weights = np.zeros(offsets.size)
+    if offsets.size > 1:
+        gaps = np.diff(offsets)
+        weights[:-1] += 0.5 * gaps
+        weights[1:] += 0.5 * gaps
+    return weights
 
 
 class PreviewLQRController(ClippedLQRController):

@@ -33,6 +33,7 @@ from controllers.preview_lqr import PreviewLQRController
 from controllers.sensitivity import PAPER_SENSITIVITY_MU1, PAPER_SENSITIVITY_MU2, SensitivityController
 from controllers.sh_add import SHADDController
 from controllers.skyhook import PAPER_SKYHOOK_C_SKY, SkyhookController
+from controllers.vehicle_lqr import DEFAULT_VEHICLE_LQR_WEIGHTS, VehicleLQRController, VehiclePreviewLQRController
 
 __all__ = ["ControllerSpec", "PolicyFactory", "REGISTRY", "register", "get", "names", "factory",
            "CLASSICAL", "ALL_VEHICLES", "VEHICLE_TUNED_GAINS"]
@@ -165,18 +166,34 @@ def factory(name: str, **gains: Any) -> PolicyFactory:
     return get(name).factory(**gains)
 
 
-def _clipped_lqr(env: Any, **weights: float) -> ClippedLQRController:
-    """The clipped LQR with ``weights`` (per LQR cost term) over DEFAULT_LQR_WEIGHTS."""
+def _clipped_lqr(env: Any, **weights: float) -> ClippedLQRController | VehicleLQRController:
+    """The clipped LQR with ``weights`` (per LQR cost term) over DEFAULT_LQR_WEIGHTS; on a half or
+    full car the whole vehicle's, over DEFAULT_VEHICLE_LQR_WEIGHTS."""
+    if vehicle_kind(env) != "quarter":
+        return VehicleLQRController(env, weights={**DEFAULT_VEHICLE_LQR_WEIGHTS, **weights})
     return ClippedLQRController(env, weights={**DEFAULT_LQR_WEIGHTS, **weights})
 
 
-def _preview_lqr(env: Any, preview_time: float | None = None, **weights: float) -> PreviewLQRController:
-    """The preview LQR with ``weights`` (per LQR cost term) over DEFAULT_LQR_WEIGHTS."""
+def _preview_lqr(env: Any, preview_time: float | None = None,
+                 **weights: float) -> PreviewLQRController | VehiclePreviewLQRController:
+    """The preview LQR with ``weights`` (per LQR cost term) over DEFAULT_LQR_WEIGHTS; on a half or
+    full car the whole vehicle's (the camera's road and, for the rear wheels, the front's)."""
+    if vehicle_kind(env) != "quarter":
+        return VehiclePreviewLQRController(env, weights={**DEFAULT_VEHICLE_LQR_WEIGHTS, **weights},
+                                           preview_time=preview_time)
     return PreviewLQRController(env, weights={**DEFAULT_LQR_WEIGHTS, **weights}, preview_time=preview_time)
+
+
+def _wheelbase_preview_lqr(env: Any, **weights: float) -> VehiclePreviewLQRController:
+    """The vehicle's LQR with the rear wheels' road from the front wheels' only (no camera)."""
+    return VehiclePreviewLQRController(env, weights={**DEFAULT_VEHICLE_LQR_WEIGHTS, **weights}, preview_time=0.0)
 
 
 #: Every vehicle: the laws that read only their own corner's signals.
 ALL_VEHICLES = ("quarter", "half", "full")
+#: The vehicle LQR's tuning grid (the force weight as well: the full car needs one)
+_VEHICLE_LQR_GRID: Mapping[str, Sequence[float]] = MappingProxyType({
+    "deflection": (1e2, 1e3, 1e4), "tire_deflection": (1.0, 1e2, 1e4), "force": (1e-8, 1e-7, 1e-6)})
 
 
 def _builtin() -> None:
@@ -213,7 +230,8 @@ def _builtin() -> None:
         "clipped-lqr", ClippedLQRController, "LQR of the linearised car, clipped to the damper, tuned",
         grid={"deflection": (1.0, 10.0, 1e2, 1e3, 1e4),
               "tire_deflection": (1.0, 10.0, 1e2, 1e3, 1e4, 1e5)},
-        build=_clipped_lqr, gains=tuple(DEFAULT_LQR_WEIGHTS)))
+        build=_clipped_lqr, gains=tuple(DEFAULT_LQR_WEIGHTS), vehicles=ALL_VEHICLES, whole_vehicle=True,
+        vehicle_grids={vehicle: _VEHICLE_LQR_GRID for vehicle in ("half", "full")}))
     # mu1 from the paper's 0.5 up: with mu1 = mu2 = 0 the current never leaves 0 A and the law is
     # switched off, and on these roads comfort only improves as the law is weakened towards that
     # (passive 0 A), so the optimum sits at the grid's lower edge by construction
@@ -228,7 +246,12 @@ def _builtin() -> None:
         "preview-lqr", PreviewLQRController, "clipped LQR with 0.5 s of road preview (feedforward)",
         preview=True, build=_preview_lqr, gains=(*DEFAULT_LQR_WEIGHTS, "preview_time"),
         observation_extra=("tire_deflection", "road_velocity", "road_velocity_preview"),
-        env_options={"preview_time": 0.5, "preview_points": 50}))
+        env_options={"preview_time": 0.5, "preview_points": 50}, vehicles=ALL_VEHICLES, whole_vehicle=True))
+    register(ControllerSpec(
+        "wheelbase-preview-lqr", VehiclePreviewLQRController,
+        "the vehicle's clipped LQR with each rear wheel's road from its front wheel (no camera)",
+        preview=True, build=_wheelbase_preview_lqr, gains=tuple(DEFAULT_LQR_WEIGHTS),
+        observation_extra=("tire_deflection", "road_velocity"), vehicles=("half", "full"), whole_vehicle=True))
     register(ControllerSpec(
         "mpc", MPCController, "receding-horizon optimum over 0.1 s of preview (CasADi, IPOPT)",
         {"horizon": 0.1}, preview=True, optional=True,

@@ -7,6 +7,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+from benchmarks.compare.catalogue import benchmark_observation
 import controllers as c
 import mr_suspension_env  # noqa: F401  (registers the envs)
 from controllers.per_corner import PerCornerController
@@ -76,13 +77,15 @@ def test_per_corner_skyhook_on_the_decoupled_full_car_is_the_quarter_cars_skyhoo
 def test_the_registry_knows_which_laws_run_on_vehicles() -> None:
     per_corner = names(vehicle="full")
     assert {"passive-0A", "skyhook", "groundhook", "hybrid", "add", "sh-add", "sensitivity"} <= set(per_corner)
-    assert "clipped-lqr" not in per_corner and "preview-lqr" not in per_corner
+    assert "mpc" not in per_corner  # (the LQRs run on the whole vehicle: tests/test_vehicle_lqr.py)
     env = gym.make("MRHalfCar-v0", duration=0.1)
-    with pytest.raises(ValueError, match="clipped-lqr.*quarter car.*half car"):
-        get("clipped-lqr").make(env)
+    with pytest.raises(ValueError, match="mpc.*quarter car.*half car"):
+        get("mpc").make(env)
     for name in per_corner:
-        policy = get(name).make(env)
-        obs, _ = env.reset(seed=0)
+        spec = get(name)
+        law_env = gym.make("MRHalfCar-v0", duration=0.1, **spec.env_kwargs(benchmark_observation("half")))
+        policy = spec.make(law_env)
+        obs, _ = law_env.reset(seed=0)
         action, _ = policy.predict(obs)
         assert action.shape == (2,) and np.all((action >= 0.0) & (action <= 3.0)), name
     with pytest.raises(ValueError, match="action='current'"):

@@ -117,8 +117,8 @@ def test_every_listed_policy_builds_on_the_vehicle_benchmark_env(vehicle: str) -
 def test_vehicle_mistakes_are_refused(tmp_path: Path, refused) -> None:
     refused(compare_policies.main, ["--vehicle", "full", "--limit", "on", "--out", str(tmp_path)],
             "--limit on", "quarter car's")
-    refused(compare_policies.main, ["--vehicle", "half", "--policies", "clipped-lqr", "--out", str(tmp_path)],
-            "unknown policy ['clipped-lqr'] on the half car")
+    refused(compare_policies.main, ["--vehicle", "half", "--policies", "mpc", "--out", str(tmp_path)],
+            "unknown policy ['mpc'] on the half car")
     refused(compare_policies.main, ["--vehicle", "half", "--agent", "agents/ars_default", "--out", str(tmp_path)],
             "--agent", "quarter car's")
     refused(compare_policies.main, ["--vehicle", "boat", "--out", str(tmp_path)], "--vehicle")
