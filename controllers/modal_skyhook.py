@@ -26,19 +26,13 @@ from .base import check_gain, check_observations
 from .per_corner import current_vehicle_task
 from .skyhook import DEFAULT_SKYHOOK_C_SKY
 
-__all__ = ["ModalSkyhookController", "DEFAULT_MODAL_ZETA", "corner_kinematics"]
+__all__ = ["ModalSkyhookController", "DEFAULT_MODAL_ZETA"]
 
 _PAPER = QuarterCarParams()
 #: The default damping ratio of every sky-damper: the tuned quarter-car skyhook's, c_sky over
 #: 2 sqrt(k_s m_s) of the paper's quarter car (so the default is per-corner skyhook's modal
 #: damping on the symmetric car in heave).
 DEFAULT_MODAL_ZETA = DEFAULT_SKYHOOK_C_SKY / (2.0 * math.sqrt(_PAPER.spring_stiffness * _PAPER.sprung_mass))
-
-
-def corner_kinematics(vehicle: Any) -> NDArray[np.float64]:
-    """J (corners, dofs): row i is [1, -x_i, y_i] over the body's degrees of freedom."""
-    columns = {"heave": lambda c: 1.0, "pitch": lambda c: -c.x, "roll": lambda c: c.y}
-    return np.array([[columns[dof](corner) for dof in vehicle.dofs] for corner in vehicle.corners])
 
 
 class ModalSkyhookController:
@@ -70,7 +64,7 @@ class ModalSkyhookController:
                              f"{list(self.observation_names)}: add 'body_vel' and 'deflection_rate'")
         self._body_vel = np.array([self.observation_names.index(f"body_vel_{s}") for s in self.corner_names])
         self._rate = np.array([self.observation_names.index(f"deflection_rate_{s}") for s in self.corner_names])
-        kinematics = corner_kinematics(vehicle)
+        kinematics = vehicle.kinematics
         stiffness = np.array([c.params.spring_stiffness for c in vehicle.corners])
         inertia = {"heave": vehicle.sprung_mass, "pitch": vehicle.pitch_inertia, "roll": vehicle.roll_inertia}
         modal_stiffness = kinematics.T**2 @ stiffness  # sum k_i, sum k_i x_i^2, sum k_i y_i^2

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import mr_suspension_env  # noqa: F401  (registers the envs)
-from controllers.modal_skyhook import DEFAULT_MODAL_ZETA, ModalSkyhookController, corner_kinematics
+from controllers.modal_skyhook import DEFAULT_MODAL_ZETA, ModalSkyhookController
 from controllers.registry import get, names
 from controllers.skyhook import DEFAULT_SKYHOOK_C_SKY
 from mr_suspension_env.roads import Sine
@@ -48,7 +48,7 @@ def test_the_allocation_gives_the_requested_modal_force_when_the_struts_can(env_
     damper forces at those currents give back the requested set (1e-9 relative)."""
     env = gym.make(env_id, duration=0.1).unwrapped
     policy = ModalSkyhookController(env)
-    kinematics = corner_kinematics(env.task.vehicle)
+    kinematics = env.task.vehicle.kinematics
     rng = np.random.default_rng(4)
     modal = rng.normal(size=(2000, kinematics.shape[1])) * [1000.0, 1500.0, 800.0][:kinematics.shape[1]]
     forces = policy.strut_forces(modal)

@@ -99,7 +99,7 @@ def linearize_vehicle(task: VehicleTask, rel_step: float = 1e-6) -> VehicleLinea
     corner kinematics and the masses (they define u and the coordinates)."""
     vehicle = task.vehicle
     dofs, c = len(vehicle.dofs), task.n_corners
-    jac = np.array([[1.0, -corner.x, corner.y][:dofs] for corner in vehicle.corners])
+    jac = vehicle.kinematics
     model = VehicleLinearModel(np.zeros(0), np.zeros(0), np.zeros(0), jac, vehicle.dofs)
     rows = model.state_rows()
     n_state = rows.size

@@ -21,6 +21,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields, replace
 
+import numpy as np
+from numpy.typing import NDArray
+
 from ..params import QuarterCarParams
 from ..validation import check_positive, check_real
 
@@ -149,6 +152,12 @@ class VehicleParams:
         """Distance of each corner behind the front axle [m] (0 at the front)."""
         front = max(c.x for c in self.corners)
         return tuple(front - c.x for c in self.corners)
+
+    @property
+    def kinematics(self) -> NDArray[np.float64]:
+        """J (corners, dofs): row c is [1, -x_c, y_c] over the body's degrees of freedom, so that
+        the body's height at corner c is z_c = J_c (z, theta, phi) (small angles)."""
+        return np.array([[1.0, -c.x, c.y][:len(self.dofs)] for c in self.corners])
 
     @property
     def tracks(self) -> tuple[int, ...]:

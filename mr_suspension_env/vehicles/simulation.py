@@ -486,7 +486,7 @@ class VehicleSimulation:
         many are reset with it."""
         vehicle = self.task.vehicle
         dofs = len(vehicle.dofs)
-        jac = np.array([[1.0, -c.x, c.y][:dofs] for c in vehicle.corners])
+        jac = vehicle.kinematics
         k_s = np.array([c.params.spring_stiffness for c in vehicle.corners])
         k_t = np.array([c.params.tire_stiffness for c in vehicle.corners])
         series = k_s * k_t / (k_s + k_t)
