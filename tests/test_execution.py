@@ -9,6 +9,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -110,22 +111,33 @@ ray = pytest.importorskip("ray", reason="the Ray tests need the ray extra: pip i
 ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
 
 
-@pytest.mark.slow
-def test_ray_two_node_cluster_writes_the_serial_files(serial_quick: dict[str, bytes], tmp_path: Path) -> None:
+@pytest.fixture(scope="module")
+def two_nodes() -> Iterator[str]:
+    """The address of a two-node Ray cluster (one CPU each), shared by the tests that run on a
+    cluster at an address (starting one costs more than what most of them check)."""
     from ray.cluster_utils import Cluster
 
     cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1})
     try:
         cluster.add_node(num_cpus=1)
-        ray.init(address=cluster.address, logging_level="warning")
+        yield cluster.address
+    finally:
+        cluster.shutdown()
+
+
+@pytest.mark.slow
+@pytest.mark.xdist_group("ray-cluster")
+def test_ray_two_node_cluster_writes_the_serial_files(serial_quick: dict[str, bytes], two_nodes: str,
+                                                      tmp_path: Path) -> None:
+    try:
+        ray.init(address=two_nodes, logging_level="warning")
         compare_policies.cli([*QUICK, "--out", str(tmp_path), "--backend", "ray", "--ray-address",
-                              cluster.address, "--unit-roads", "1"])
+                              two_nodes, "--unit-roads", "1"])
         assert _files(tmp_path) == serial_quick
         nodes = {int(r["node"]) for r in run_units(_node_of, range(6), Execution(backend="ray"))}
         assert len(nodes) == 2, "the units did not run on both nodes"
     finally:
         ray.shutdown()
-        cluster.shutdown()
 
 
 def _node_of(_: int) -> dict[str, np.ndarray]:
@@ -172,25 +184,34 @@ def test_ray_local_with_a_killed_worker_writes_the_serial_files(serial_quick: di
 
 
 @pytest.mark.slow
-def test_limit_rows_on_ray_write_the_serial_files(tmp_path: Path) -> None:
-    """The limit's solves as Ray tasks (fresh caches, 0.5 s of ISO road): the same result files."""
+@pytest.mark.xdist_group("ray-cluster")
+def test_limit_rows_on_ray_write_the_serial_files(two_nodes: str, tmp_path: Path) -> None:
+    """The limit's solves as Ray tasks on the cluster (fresh caches, 0.5 s of ISO road): the
+    same result files."""
     pytest.importorskip("casadi", reason="the limit rows need CasADi (the optimal extra)")
     options = [*QUICK[:-1], "on", "--duration", "0.5", "--roads", "iso-C-72"]
     compare_policies.cli([*options, "--out", str(tmp_path / "serial"), "--limit-cache", str(tmp_path / "c1"),
                           "--workers", "1"])
-    compare_policies.cli([*options, "--out", str(tmp_path / "ray"), "--limit-cache", str(tmp_path / "c2"),
-                          "--backend", "ray", "--workers", "2"])
+    try:
+        compare_policies.cli([*options, "--out", str(tmp_path / "ray"), "--limit-cache", str(tmp_path / "c2"),
+                              "--backend", "ray", "--ray-address", two_nodes])
+    finally:
+        ray.shutdown()
     for name in (*COMPARED, "share_of_gap.csv"):
         assert (tmp_path / "serial" / name).read_bytes() == (tmp_path / "ray" / name).read_bytes(), name
     assert (tmp_path / "ray" / "limit_run.json").is_file()
 
 
 @pytest.mark.slow
-def test_a_vehicle_suite_on_ray_writes_the_serial_files(tmp_path: Path) -> None:
-    """The full car's quick suite, one unit per policy x road, on a Ray started by the command:
-    byte for byte the serial run's files."""
+@pytest.mark.xdist_group("ray-cluster")
+def test_a_vehicle_suite_on_ray_writes_the_serial_files(two_nodes: str, tmp_path: Path) -> None:
+    """The full car's quick suite, one unit per policy x road, on the cluster: byte for byte the
+    serial run's files."""
     vehicle = ["--vehicle", "full", "--quick", "--duration", "1.5", "--no-progress"]
     compare_policies.cli([*vehicle, "--out", str(tmp_path / "serial")])
-    compare_policies.cli([*vehicle, "--out", str(tmp_path / "ray"), "--backend", "ray", "--workers", "2",
-                          "--unit-roads", "1"])
+    try:
+        compare_policies.cli([*vehicle, "--out", str(tmp_path / "ray"), "--backend", "ray", "--ray-address",
+                              two_nodes, "--unit-roads", "1"])
+    finally:
+        ray.shutdown()
     assert _files(tmp_path / "ray") == _files(tmp_path / "serial")

@@ -31,10 +31,12 @@ def local_ray():
 
 
 @pytest.mark.slow
-def test_tune_grid_equals_the_serial_grid_and_restores(local_ray, tmp_path: Path) -> None:
+def test_tune_grid_equals_the_serial_grid_and_restores(local_ray, tmp_path: Path,
+                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    part = {"c_sky": (1000.0, 3000.0, 8000.0)}  # a part of the registry grid, to keep the test short
+    monkeypatch.setitem(tune_controllers.GRIDS, "skyhook", part)  # the serial grid on the same part
     grid = tune_controllers.tune(["skyhook"], 2)
     ref = grid["reference"]
-    part = {"c_sky": (1000.0, 3000.0, 8000.0)}  # a part of the registry grid, to keep the test short
     first = search("skyhook", "tune-grid", 2, np.array(ref["a_w"]), np.array(ref["dlc"]), tmp_path, grid=part)
     serial = {p["gains"]["c_sky"]: (p["a_w_ratio"], p["dlc_ratio"]) for p in grid["controllers"]["skyhook"]["points"]
               if p["gains"]["c_sky"] in part["c_sky"]}
