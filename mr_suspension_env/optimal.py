@@ -358,7 +358,8 @@ class OptimalResult:
     Attributes
     ----------
     currents : ndarray (n_steps,)
-        I_k [A], one per control period, in [0, I_max].
+        I_k [A], one per control period, in [0, I_max] (a vehicle's: (corners, n_steps),
+        ``vehicles.optimal``).
     objective : str
         The objective's name (``OBJECTIVES``).
     value : float
@@ -370,7 +371,7 @@ class OptimalResult:
         The objective of the warm start [m^2/s^4].
     metrics : dict
         body_acc_rms (and for the Wk objective body_acc_wk_rms) [m/s^2], dlc, deflection_max [m]
-        of ``currents``.
+        of ``currents`` (a vehicle's: a_v, seat_acc_rms, and dlc and deflection_max per corner).
     status : str
         IPOPT's return status (the first unsuccessful window's, if any).
     success : bool

@@ -28,13 +28,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..optimal import DEFAULT_SOLVER_OPTIONS, _casadi, _damper_expression, _jit_options, _whole_periods
+from ..optimal import DEFAULT_SOLVER_OPTIONS, OptimalResult, _casadi, _damper_expression, _jit_options, _whole_periods
 from ..validation import check_array, check_positive
 from .kernel import N_BODY
 from .simulation import VehicleSimulation, VehicleTask
 
 __all__ = ["VEHICLE_OBJECTIVES", "VehicleRoad", "VehicleCasadiModel", "vehicle_casadi_model", "episode_road",
-           "evaluate_vehicle_currents", "VehicleOptimalResult", "optimal_vehicle_currents"]
+           "evaluate_vehicle_currents", "optimal_vehicle_currents"]
 
 VEHICLE_OBJECTIVES: Mapping[str, str] = MappingProxyType({
     "a_v": "mean of a_v^2 over the physics steps (the env's a_v squared: Wk seat vertical, We pitch and roll)",
@@ -252,32 +252,6 @@ def evaluate_vehicle_currents(task: VehicleTask, road: VehicleRoad, currents: Ar
     return _metrics(model, sums, deflections)
 
 
-@dataclass(frozen=True)
-class VehicleOptimalResult:
-    """The optimal currents (corners, n_steps) [A] and how they were found (as
-    ``optimal.OptimalResult``: the objective's value and the passive 0 A one [m^2/s^4], the
-    model's metrics of the currents, IPOPT's status, iterations, the largest constraint
-    violation, the wall time [s] and the number of windows)."""
-
-    currents: NDArray[np.float64]
-    objective: str
-    value: float
-    passive_value: float
-    warm_start_value: float
-    metrics: dict[str, float]
-    status: str
-    success: bool
-    iterations: int
-    constraint_violation: float
-    wall_time: float
-    windows: int
-
-    @property
-    def metric(self) -> float:
-        """The objective's env metric, sqrt(value) [m/s^2]."""
-        return math.sqrt(self.value)
-
-
 class _WindowProblem:
     """The multiple-shooting NLP over n periods (variables per period: the corners' currents and
     the state at its end; with DLC limits, each corner's mean normalised tyre force so far)."""
@@ -344,7 +318,7 @@ def optimal_vehicle_currents(task: VehicleTask, road: VehicleRoad, objective: st
                              deflection_limit: float | None = None, warm_start: ArrayLike | None = None,
                              window: float | None = None, overlap: float | None = None,
                              solver_options: Mapping[str, Any] | None = None,
-                             jit: bool = False) -> VehicleOptimalResult:
+                             jit: bool = False) -> OptimalResult:
     """The currents (corners, n_steps) minimising ``objective`` on one known road (a local
     optimum; ``episode_road`` gives the env's road of a seed).
 
@@ -418,7 +392,7 @@ def optimal_vehicle_currents(task: VehicleTask, road: VehicleRoad, objective: st
 
     _, sums, deflections = _rollout(model, x0, currents, matrix)
     failed = [status for status, ok in statuses if not ok]
-    return VehicleOptimalResult(
+    return OptimalResult(
         currents=currents, objective=objective, value=float(sums[row].sum() / count),
         passive_value=value_of(np.zeros((c, n))), warm_start_value=value_of(guess_all),
         metrics=_metrics(model, sums, deflections), status=failed[0] if failed else statuses[-1][0],
