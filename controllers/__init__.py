@@ -9,11 +9,12 @@ unchanged. See ``controllers.base`` for the contract.
 Laws: ``PassiveController`` (constant current), ``SkyhookController`` (eq. 28),
 ``SensitivityController`` (the paper's eqs. 4-15), and beyond the paper ``GroundhookController``,
 ``HybridController``, ``ADDController``, ``SHADDController``, ``ClippedLQRController``; on the
-half and full car every one of them at each corner, and ``ModalSkyhookController`` (sky-dampers
-on the body's modes).
+half and full car every one of them at each corner, ``ModalSkyhookController`` (sky-dampers
+on the body's modes) and ``VehicleLQRController`` (the whole vehicle's clipped LQR).
 ``sensitivity_closed_loop_jacobian`` checks the stability claim of eq. (27). With the road ahead
 (a preview observation): ``PreviewLQRController`` (the clipped LQR with the LQ-optimal road
-feedforward) and ``MPCController`` (receding horizon on the env's own model; the ``optimal``
+feedforward; ``VehiclePreviewLQRController`` on a vehicle, with the rear wheels' road from the
+front's) and ``MPCController`` (receding horizon on the env's own model; the ``optimal``
 extra). ``SB3AgentPolicy`` wraps a trained Stable-Baselines3 agent (``agents/``) in the same API;
 ``registry`` names them all.
 """
@@ -45,6 +46,7 @@ from controllers.sensitivity import (
 )
 from controllers.sh_add import DEFAULT_SH_ADD_ALPHA, SHADDController
 from controllers.skyhook import DEFAULT_SKYHOOK_C_SKY, PAPER_SKYHOOK_C_SKY, SkyhookController
+from controllers.vehicle_lqr import DEFAULT_VEHICLE_LQR_WEIGHTS, VehicleLQRController, VehiclePreviewLQRController
 
 __all__ = [
     "Controller", "EnvDescription", "describe_env", "check_gain",
@@ -52,6 +54,7 @@ __all__ = [
     "GroundhookController", "HybridController", "ADDController", "SHADDController",
     "ClippedLQRController", "LQRDesign", "lqr_design", "OpenLoopPolicy", "PreviewLQRController",
     "MPCController", "ModalSkyhookController", "DEFAULT_MODAL_ZETA",
+    "VehicleLQRController", "VehiclePreviewLQRController", "DEFAULT_VEHICLE_LQR_WEIGHTS",
     "sensitivity_step", "sensitivity_closed_loop_rhs", "sensitivity_equilibrium",
     "sensitivity_closed_loop_jacobian", "ClosedLoopLinearisation",
     "DEFAULT_PASSIVE_CURRENT", "PAPER_SKYHOOK_C_SKY", "DEFAULT_SKYHOOK_C_SKY",
