@@ -208,64 +208,68 @@ class VehiclePreviewLQRController(VehicleLQRController):
             raise ValueError("no road ahead to use (preview_time 0 and front_to_rear False): use VehicleLQRController")
         self.preview_time, self.front_to_rear = horizon, bool(front_to_rear)
         points = int(round(horizon / camera_dt)) if horizon else 0
-        road_now = self._columns_of("road_velocity")
-        camera = {c: self._columns_of("road_velocity_preview", tuple(f"{self.corner_names[c]}_{j + 1}"
-                                                                       for j in range(points))) for c in lead}
-        delays = task.axle_delays
-        dt = task.control_dt
-        track_of = task.vehicle.tracks
-        self._lead_of = {c: next(l for l in lead if track_of[l] == track_of[c]) for c in range(task.n_corners)}
-        # each corner's known road: (offset [s], source) with source ("obs", column) or ("past", track lead, lag [periods])
-        self._history = int(math.ceil(max(delays) / dt)) + 2 if front_to_rear else 0
-        design = self.design
+        self._road_now = self._columns_of("road_velocity")
+        self._camera = {c: self._columns_of("road_velocity_preview", tuple(f"{self.corner_names[c]}_{j + 1}"
+                                                                             for j in range(points))) for c in lead}
+        self._history = int(math.ceil(max(task.axle_delays) / task.control_dt)) + 2 if front_to_rear else 0
+        self._set_gains([self._known_road(c, camera_dt, points) for c in range(task.n_corners)])
+        self._past: NDArray[np.float64] | None = None  # (n, leads, history) the front wheels' road velocity
+
+    def _known_road(self, c: int, camera_dt: float, points: int) -> list[list[tuple[float, tuple[Any, ...]]]]:
+        """Corner c's road known ahead, as segments of (offset [s], source) over which the
+        feedforward integral runs: source ("obs", column) or ("past", lead corner, lag [periods])."""
+        task = self.task
+        delay, dt = task.axle_delays[c], task.control_dt
+        lead = next(l for l in task.lead_corners if task.vehicle.tracks[l] == task.vehicle.tracks[c])
+        now: list[tuple[float, tuple[Any, ...]]] = [(0.0, ("obs", int(self._road_now[c])))]
+        if delay == 0.0:  # a front wheel: the camera's road ahead of it
+            return [now + [((j + 1) * camera_dt, ("obs", int(self._camera[c][j]))) for j in range(points)]]
+        ahead: list[tuple[float, tuple[Any, ...]]] = []
+        if self.front_to_rear:  # the front wheel's road k periods ago meets the rear wheel delay - k dt later
+            k = 1
+            while k * dt < delay * (1.0 - 1e-12):
+                ahead.append((k * dt, ("past", lead, delay / dt - k)))
+                k += 1
+        if self.front_to_rear or points:  # the front wheel's road now, then the camera's
+            ahead.append((delay, ("obs", int(self._road_now[lead]))))
+            ahead += [(delay + (j + 1) * camera_dt, ("obs", int(self._camera[lead][j]))) for j in range(points)]
+        if self.front_to_rear:
+            return [now + ahead]
+        return [now, ahead] if ahead else [now]
+
+    def _set_gains(self, known: list[list[list[tuple[float, tuple[Any, ...]]]]]) -> None:
+        """The feedforward's gains on the observed road entries and on the remembered ones: the
+        trapezoid rule on G(tau) = R^-1 B^T exp(A_c^T tau) P E_c over each known segment."""
+        design, c_total = self.design, self.task.n_corners
         a_closed = design.model.A - design.model.B @ design.K
-        terms_obs: list[tuple[int, int, NDArray[np.float64]]] = []      # (corner, column, gain (c,))
-        terms_past: list[tuple[int, float, NDArray[np.float64]]] = []   # (lead corner, lag, gain (c,))
-        for c in range(task.n_corners):
-            delay, l = delays[c], self._lead_of[c]
-            segments: list[list[tuple[float, tuple[Any, ...]]]] = [[(0.0, ("obs", int(road_now[c])))]]
-            if delay == 0.0:
-                segments[0] += [((j + 1) * camera_dt, ("obs", int(camera[c][j]))) for j in range(points)]
-            else:
-                ahead: list[tuple[float, tuple[Any, ...]]] = []
-                if front_to_rear:
-                    k = 1
-                    while k * dt < delay * (1.0 - 1e-12):
-                        ahead.append((k * dt, ("past", l, delay / dt - k)))
-                        k += 1
-                if front_to_rear or points:
-                    ahead.append((delay, ("obs", int(road_now[l]))))
-                    ahead += [(delay + (j + 1) * camera_dt, ("obs", int(camera[l][j]))) for j in range(points)]
-                if front_to_rear:
-                    segments[0] += ahead
-                elif ahead:
-                    segments.append(ahead)
+        terms_obs: list[tuple[int, NDArray[np.float64]]] = []        # (column, gain (corners,))
+        terms_past: list[tuple[int, float, NDArray[np.float64]]] = []  # (lead corner, lag, gain)
+        for c, segments in enumerate(known):
             for segment in segments:
                 offsets = np.array([tau for tau, _ in segment])
                 kernel = preview_kernel(a_closed, design.model.B, design.R, design.P,
                                         design.model.E[:, c:c + 1], offsets)[:, :, 0]
-                for (tau, source), weight, gain in zip(segment, trapezoid_weights(offsets), kernel):
+                for (_, source), weight, gain in zip(segment, trapezoid_weights(offsets), kernel):
                     if weight == 0.0:
                         continue
                     if source[0] == "obs":
-                        terms_obs.append((c, source[1], weight * gain))
+                        terms_obs.append((source[1], weight * gain))
                     else:
                         terms_past.append((source[1], source[2], weight * gain))
-        columns = sorted({column for _, column, _ in terms_obs})
+        columns = sorted({column for column, _ in terms_obs})
         self._ff_columns = np.array(columns, dtype=np.intp)
-        self._ff_gain = np.zeros((len(columns), task.n_corners))         # u_ff = -obs[:, cols] @ gain
-        for _, column, gain in terms_obs:
+        self._ff_gain = np.zeros((len(columns), c_total))         # u_ff = -obs[:, columns] @ gain
+        for column, gain in terms_obs:
             self._ff_gain[columns.index(column)] += gain
         self._lead_corners = tuple(sorted({l for l, _, _ in terms_past}))
-        self._lead_columns = np.array([road_now[l] for l in self._lead_corners], dtype=np.intp)
-        self._past_gain = np.zeros((len(self._lead_corners), self._history, task.n_corners))
+        self._lead_columns = np.array([self._road_now[l] for l in self._lead_corners], dtype=np.intp)
+        self._past_gain = np.zeros((len(self._lead_corners), self._history, c_total))
         for l, lag, gain in terms_past:  # linear interpolation between whole periods back
             low = int(math.floor(lag))
             frac = lag - low
             self._past_gain[self._lead_corners.index(l), low] += (1.0 - frac) * gain
             if frac:
                 self._past_gain[self._lead_corners.index(l), low + 1] += frac * gain
-        self._past: NDArray[np.float64] | None = None  # (n, leads, history) the front wheels' road velocity
 
     def _start(self, n: int, episode_start: Any) -> None:
         if self._past is None or self._past.shape[0] != n:
