@@ -271,6 +271,11 @@ VEHICLE_TUNED_GAINS: Mapping[str, Mapping[str, Mapping[str, Any]]] = MappingProx
     "sh-add": {"half": {"alpha": 0.3}, "full": {"alpha": 0.3}},
     "sensitivity": {"half": {"mu1": 5.0, "mu2": 0.0, "velocity": "signed"},
                     "full": {"mu1": 5.0, "mu2": 0.0, "velocity": "signed"}},
+    # the half car's tuned LQR weights (over DEFAULT_VEHICLE_LQR_WEIGHTS), for its preview laws too
+    # as on the quarter car; the full car's are not tuned yet
+    "clipped-lqr": {"half": {"deflection": 100.0, "tire_deflection": 1.0, "force": 1e-8}},
+    "preview-lqr": {"half": {"deflection": 100.0, "tire_deflection": 1.0, "force": 1e-8}},
+    "wheelbase-preview-lqr": {"half": {"deflection": 100.0, "tire_deflection": 1.0, "force": 1e-8}},
 })
 
 _builtin()

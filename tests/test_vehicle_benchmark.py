@@ -152,16 +152,19 @@ def test_the_tuner_on_a_vehicle_scores_a_v_and_every_corners_dlc(monkeypatch: py
 def test_each_vehicle_runs_the_gains_tuned_on_it(vehicle: str) -> None:
     """The registry's gains per vehicle are the committed tuning record's winners
     (results/tuning-<vehicle>/tuning.json), and a law built on that vehicle uses them."""
+    from benchmarks.compare.catalogue import benchmark_observation
     from controllers.registry import REGISTRY
 
     record = json.loads((Path(__file__).resolve().parent.parent / "results" / f"tuning-{vehicle}" /
                          "tuning.json").read_text())
-    env = gym.make("MRFullCar-v0" if vehicle == "full" else "MRHalfCar-v0", duration=0.1)
     for name, entry in record["controllers"].items():
         spec = REGISTRY[name]
         best = entry["best"]["gains"] if entry["best"] else {}
         assert dict(spec.vehicle_gains.get(vehicle, {})) == best, name
+        env = gym.make("MRFullCar-v0" if vehicle == "full" else "MRHalfCar-v0", duration=0.1,
+                       **spec.env_kwargs(benchmark_observation(vehicle)))
         policy = spec.make(env)
-        gains = policy.gains() if name == "modal-skyhook" else policy.laws[0].gains()
+        gains = policy.gains() if spec.whole_vehicle else policy.laws[0].gains()
+        gains = {**gains, **gains.get("weights", {})}  # (the LQRs' gains are their cost weights)
         for gain, value in spec.defaults_for(vehicle).items():
             assert gains[gain] == value, (name, gain)
