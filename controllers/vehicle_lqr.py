@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 
 from mr_suspension_env.vehicles.linear import VehicleLinearModel, linearize_vehicle
 
-from .base import check_gain, check_observations
+from .base import Controller, check_gain, check_observations
 from .lqr import DEFAULT_LQR_WEIGHTS, _check_weights, solve_lq
 from .per_corner import current_vehicle_task
 from .preview_lqr import preview_kernel, trapezoid_weights
@@ -140,9 +140,8 @@ class VehicleLQRController:
         x = np.hstack([(deflection + tyre) @ self._fit.T, tyre, body_vel @ self._fit.T, wheel_vel])
         return x, body_vel - wheel_vel
 
-    def _force(self, obs: NDArray[np.float64]) -> NDArray[np.float64]:
-        """The LQR's ideal strut forces u (n, c) [N]."""
-        x, _ = self._state(obs)
+    def _force(self, obs: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The LQR's ideal strut forces u (n, c) [N] at observations ``obs``, design state ``x``."""
         return -(x @ self.design.K.T)
 
     def ideal_forces(self, observation: Any, episode_start: Any = None) -> NDArray[np.float64]:
@@ -150,14 +149,15 @@ class VehicleLQRController:
         observations (n, k): what ``predict`` realises, and one control period of the law's memory."""
         obs, _ = check_observations(observation, self.observation_names)
         self._start(obs.shape[0], episode_start)
-        return self._force(obs)
+        return self._force(obs, self._state(obs)[0])
 
     def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[NDArray[np.float32], Any]:
         """The corners' currents [A] for one observation or a batch (see the class docstring)."""
         obs, single = check_observations(observation, self.observation_names)
-        u = self.ideal_forces(obs, episode_start)
-        _, rate = self._state(obs)
+        self._start(obs.shape[0], episode_start)
+        x, rate = self._state(obs)
+        u = self._force(obs, x)
         desired = self.design.c0 * rate + u                          # F_c = c0 v_c + u_c
         current = self.damper.current_for_force(desired.ravel(), rate.ravel())
         action = np.asarray(current, dtype=np.float32).reshape(rate.shape)
@@ -274,14 +274,11 @@ class VehiclePreviewLQRController(VehicleLQRController):
     def _start(self, n: int, episode_start: Any) -> None:
         if self._past is None or self._past.shape[0] != n:
             self._past = np.zeros((n, len(self._lead_corners), self._history))
-        if episode_start is not None:
-            mask = np.asarray(episode_start)
-            if mask.dtype.kind not in "biu" or mask.ndim > 1 or (mask.ndim == 1 and mask.shape != (n,)):
-                raise ValueError(f"episode_start must be a bool or an array of {n} bools, got {episode_start!r}")
-            self._past[np.broadcast_to(mask.astype(np.bool_), (n,))] = 0.0
+        if episode_start is not None:  # (the quarter-car laws' check of episode_start)
+            self._past[Controller._start_mask(episode_start, n)] = 0.0
 
-    def _force(self, obs: NDArray[np.float64]) -> NDArray[np.float64]:
-        u = super()._force(obs)
+    def _force(self, obs: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.float64]:
+        u = super()._force(obs, x)
         u -= obs[:, self._ff_columns] @ self._ff_gain
         if self._lead_corners:
             assert self._past is not None

@@ -86,11 +86,11 @@ class VehicleLinearModel:
     def n_corners(self) -> int:
         return self.kinematics.shape[0]
 
-    def state_rows(self) -> NDArray[np.intp]:
-        """The kernel's state rows of (q, z_u, q', z_u'), the design's order."""
-        dofs, c = self.n_dofs, self.n_corners
-        return np.array([2 * k for k in range(dofs)] + [N_BODY + 3 * i for i in range(c)]
-                        + [2 * k + 1 for k in range(dofs)] + [N_BODY + 3 * i + 1 for i in range(c)], dtype=np.intp)
+
+def _design_rows(dofs: int, c: int) -> NDArray[np.intp]:
+    """The kernel's state rows of (q, z_u, q', z_u'), the design's order."""
+    return np.array([2 * k for k in range(dofs)] + [N_BODY + 3 * i for i in range(c)]
+                    + [2 * k + 1 for k in range(dofs)] + [N_BODY + 3 * i + 1 for i in range(c)], dtype=np.intp)
 
 
 def linearize_vehicle(task: VehicleTask, rel_step: float = 1e-6) -> VehicleLinearModel:
@@ -100,8 +100,7 @@ def linearize_vehicle(task: VehicleTask, rel_step: float = 1e-6) -> VehicleLinea
     vehicle = task.vehicle
     dofs, c = len(vehicle.dofs), task.n_corners
     jac = vehicle.kinematics
-    model = VehicleLinearModel(np.zeros(0), np.zeros(0), np.zeros(0), jac, vehicle.dofs)
-    rows = model.state_rows()
+    rows = _design_rows(dofs, c)
     n_state = rows.size
     rest = np.zeros(N_BODY + 3 * c)  # at rest on a flat road: the static balance is the origin
     h = rel_step
